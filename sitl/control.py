@@ -1,0 +1,342 @@
+"""Vectorised PX4-style cascaded multicopter controller for N vehicles.
+
+position -> velocity -> acceleration/thrust vector -> attitude -> body rates -> mixer, with
+speed, tilt and rate limits and motor saturation handling. The structure follows PX4's
+``PositionControl`` (thrust from acceleration with the hover thrust, tilt limited about the
+vertical) and ``AttitudeControl`` (reduced-attitude tilt priority, yaw weighted by
+``MC_YAW_P / MC_ROLL_P``); the rate loop commands angular acceleration through the known
+inertia. All gains and limits are per-vehicle arrays so a mixed fleet steps in one call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sitl import quat
+from sitl.airframe import GRAVITY_MPS2, Airframe
+from sitl.physics import QuadState, available_thrust_n
+
+
+def _full(n: int, value: float) -> np.ndarray:
+    return np.full(n, float(value))
+
+
+@dataclass
+class ControlGains:
+    """Per-vehicle gains and limits, (N,) arrays; the flavour layer writes them from params.
+
+    Defaults are PX4's (v1.14 parameter reference): MPC_XY_P 0.95, MPC_Z_P 1.0,
+    MPC_XY_VEL_P_ACC 1.8 / I 0.4 / D 0.2, MPC_Z_VEL_P_ACC 4.0 / I 2.0 / D 0.0,
+    MPC_XY_VEL_MAX 12 m/s, MPC_Z_VEL_MAX_UP 3 m/s, MPC_Z_VEL_MAX_DN 1.5 m/s,
+    MPC_TILTMAX_AIR 45 deg, MPC_THR_MIN 0.12,
+    MC_ROLL_P / MC_PITCH_P 6.5, MC_YAW_P 2.8, MC_ROLLRATE_MAX / MC_PITCHRATE_MAX 220 deg/s,
+    MC_YAWRATE_MAX 200 deg/s. Rate-loop gains are in 1/s of angular acceleration per rate error.
+    """
+
+    n: int
+    xy_p: np.ndarray = field(init=False)
+    z_p: np.ndarray = field(init=False)
+    xy_vel_p: np.ndarray = field(init=False)
+    xy_vel_i: np.ndarray = field(init=False)
+    xy_vel_d: np.ndarray = field(init=False)
+    z_vel_p: np.ndarray = field(init=False)
+    z_vel_i: np.ndarray = field(init=False)
+    z_vel_d: np.ndarray = field(init=False)
+    xy_vel_max: np.ndarray = field(init=False)
+    z_vel_max_up: np.ndarray = field(init=False)
+    z_vel_max_dn: np.ndarray = field(init=False)
+    tilt_max_rad: np.ndarray = field(init=False)
+    thr_min: np.ndarray = field(init=False)
+    thr_max: np.ndarray = field(init=False)
+    att_p: np.ndarray = field(init=False)  # (N, 3) roll, pitch, yaw
+    rate_max: np.ndarray = field(init=False)  # (N, 3) rad/s
+    rate_p: np.ndarray = field(init=False)  # (N, 3) 1/s
+    rate_i: np.ndarray = field(init=False)  # (N, 3) 1/s^2
+    rate_d: np.ndarray = field(init=False)  # (N, 3) dimensionless
+
+    def __post_init__(self) -> None:
+        n = self.n
+        self.xy_p = _full(n, 0.95)
+        self.z_p = _full(n, 1.0)
+        self.xy_vel_p = _full(n, 1.8)
+        self.xy_vel_i = _full(n, 0.4)
+        self.xy_vel_d = _full(n, 0.2)
+        self.z_vel_p = _full(n, 4.0)
+        self.z_vel_i = _full(n, 2.0)
+        self.z_vel_d = _full(n, 0.0)
+        self.xy_vel_max = _full(n, 12.0)
+        self.z_vel_max_up = _full(n, 3.0)
+        self.z_vel_max_dn = _full(n, 1.5)
+        self.tilt_max_rad = _full(n, np.radians(45.0))
+        self.thr_min = _full(n, 0.12)
+        self.thr_max = _full(n, 1.0)
+        self.att_p = np.tile([6.5, 6.5, 2.8], (n, 1))
+        self.rate_max = np.tile(np.radians([220.0, 220.0, 200.0]), (n, 1))
+        self.rate_p = np.tile([18.0, 18.0, 8.0], (n, 1))
+        self.rate_i = np.tile([10.0, 10.0, 4.0], (n, 1))
+        self.rate_d = np.tile([0.02, 0.02, 0.0], (n, 1))
+        self.refresh()
+
+    def refresh(self) -> None:
+        """Recompute the derived per-axis arrays; call after changing any gain."""
+        self.kp3 = np.column_stack([self.xy_p, self.xy_p, self.z_p])
+        self.kpv3 = np.column_stack([self.xy_vel_p, self.xy_vel_p, self.z_vel_p])
+        self.kiv3 = np.column_stack([self.xy_vel_i, self.xy_vel_i, self.z_vel_i])
+        self.kdv3 = np.column_stack([self.xy_vel_d, self.xy_vel_d, self.z_vel_d])
+        # PX4 AttitudeControl: yaw enters through a weight, all axes use the roll gain.
+        self.yaw_w = np.clip(self.att_p[:, 2] / self.att_p[:, 0], 0.0, 1.0)
+        self.att_gain3 = np.column_stack([self.att_p[:, 0], self.att_p[:, 1], self.att_p[:, 0]])
+        self.sin_tilt_max = np.sin(self.tilt_max_rad)
+        self.cos_tilt_max = np.cos(self.tilt_max_rad)
+
+
+@dataclass
+class Setpoints:
+    """Per-vehicle trajectory setpoints in world NED; NaN marks a component as unused.
+
+    Per axis as in PX4: a finite position is tracked (velocity then acts as feed-forward); a
+    NaN position with a finite velocity is velocity control; NaN position and velocity with a
+    finite acceleration is acceleration control. ``yaw`` NaN keeps the current heading;
+    a finite ``yawrate`` turns at that rate.
+    """
+
+    n: int
+    pos: np.ndarray = field(init=False)
+    vel: np.ndarray = field(init=False)
+    acc: np.ndarray = field(init=False)
+    yaw: np.ndarray = field(init=False)
+    yawrate: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.pos = np.full((self.n, 3), np.nan)
+        self.vel = np.full((self.n, 3), np.nan)
+        self.acc = np.full((self.n, 3), np.nan)
+        self.yaw = np.full(self.n, np.nan)
+        self.yawrate = np.full(self.n, np.nan)
+
+    def set(
+        self,
+        i: int | np.ndarray,
+        pos: np.ndarray | None = None,
+        vel: np.ndarray | None = None,
+        acc: np.ndarray | None = None,
+        yaw: float | None = None,
+        yawrate: float | None = None,
+    ) -> None:
+        """Replace vehicle i's setpoint; arguments left out become unused (NaN)."""
+        self.pos[i] = np.nan if pos is None else pos
+        self.vel[i] = np.nan if vel is None else vel
+        self.acc[i] = np.nan if acc is None else acc
+        self.yaw[i] = np.nan if yaw is None else yaw
+        self.yawrate[i] = np.nan if yawrate is None else yawrate
+
+
+def _limit_tilt(body_z: np.ndarray, gains: ControlGains) -> tuple[np.ndarray, np.ndarray]:
+    """Tilt ``body_z`` (unit, NED) back towards +z where it leans more than the tilt limit.
+
+    Returns the limited vectors and a mask of the vehicles that were limited.
+    """
+    over = body_z[:, 2] < gains.cos_tilt_max
+    if not over.any():
+        return body_z, over
+    horiz = body_z[:, :2]
+    hnorm = np.maximum(quat.norm(horiz), 1e-9)
+    limited = body_z.copy()
+    limited[:, :2] = horiz * (gains.sin_tilt_max / hnorm)[:, None]
+    limited[:, 2] = gains.cos_tilt_max
+    return np.where(over[:, None], limited, body_z), over
+
+
+def _body_z_to_attitude(body_z: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Attitude whose body z axis is ``body_z`` and whose heading is ``yaw`` (PX4 convention)."""
+    y_c = np.zeros_like(body_z)
+    y_c[:, 0] = -np.sin(yaw)
+    y_c[:, 1] = np.cos(yaw)
+    x_b = quat.cross(y_c, body_z)
+    norm = quat.norm(x_b)
+    bad = norm < 1e-6  # thrust horizontal along the heading: keep a valid frame
+    if bad.any():
+        x_b[bad] = np.array([1.0, 0.0, 0.0])
+        norm[bad] = 1.0
+    x_b /= norm[:, None]
+    y_b = quat.cross(body_z, x_b)
+    r = np.stack([x_b, y_b, body_z], axis=-1)
+    return quat.from_matrix(r)
+
+
+def _shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Quaternions rotating unit vectors a onto b (world frame)."""
+    q = np.empty((a.shape[0], 4))
+    q[:, 0] = 1.0 + (a * b).sum(axis=1)
+    q[:, 1:] = quat.cross(a, b)
+    norm = quat.norm(q)
+    opposite = norm < 1e-6  # opposite vectors: rotate 180 deg about x
+    if opposite.any():
+        q[opposite] = np.array([0.0, 1.0, 0.0, 0.0])
+        norm[opposite] = 1.0
+    return q / norm[:, None]
+
+
+class CascadeController:
+    """Holds the integrators and the current thrust/attitude setpoints of N vehicles."""
+
+    def __init__(self, airframe: Airframe, gains: ControlGains) -> None:
+        n = gains.n
+        self.airframe = airframe
+        self.gains = gains
+        self.n = n
+        self.vel_int = np.zeros((n, 3))
+        self.rate_int = np.zeros((n, 3))
+        self.prev_rates = np.zeros((n, 3))
+        self.thrust_sp = np.zeros((n, 3))  # NED, fraction of total nominal max thrust
+        self.q_sp = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+        self.yaw_hold = np.zeros(n)
+        self.yawrate_ff = np.zeros(n)
+        self.vel_sp = np.zeros((n, 3))  # last velocity setpoint, for telemetry
+        self.hover_thr = np.full(n, airframe.hover_thrust_frac)
+        self.body_z_sp = np.tile([0.0, 0.0, 1.0], (n, 1))
+        self._nominal_total_n = 4.0 * airframe.motor_max_thrust_n
+        self._alloc_inv = np.linalg.inv(airframe.allocation_matrix())
+
+    def reset(self, mask: np.ndarray, state: QuadState) -> None:
+        """Clear integrators and hold current heading for vehicles that are not flying."""
+        if not mask.any():
+            return
+        self.vel_int[mask] = 0.0
+        self.rate_int[mask] = 0.0
+        self.thrust_sp[mask] = 0.0
+        self.vel_sp[mask] = 0.0
+        _, _, yaw = quat.to_euler(state.quat_wxyz[mask])
+        self.yaw_hold[mask] = yaw
+        self.q_sp[mask] = state.quat_wxyz[mask]
+        self.body_z_sp[mask] = quat.body_z(state.quat_wxyz[mask])
+
+    def update_position(
+        self, state: QuadState, sp: Setpoints, dt: float, active: np.ndarray
+    ) -> None:
+        """Position and velocity loops: new thrust vector and attitude setpoints."""
+        g = self.gains
+        pos, vel = state.pos_ned_m, state.vel_ned_mps
+        pos_valid = np.isfinite(sp.pos)
+        vel_given = np.isfinite(sp.vel)
+        vel_valid = pos_valid | vel_given
+        vel_sp = np.where(pos_valid, g.kp3 * (sp.pos - pos), 0.0) + np.where(vel_given, sp.vel, 0.0)
+        # Horizontal speed limit on the norm, vertical limits apart (NED: up is negative).
+        hspeed = quat.norm(vel_sp[:, :2])
+        vel_sp[:, :2] *= np.minimum(1.0, g.xy_vel_max / np.maximum(hspeed, 1e-9))[:, None]
+        vel_sp[:, 2] = np.minimum(np.maximum(vel_sp[:, 2], -g.z_vel_max_up), g.z_vel_max_dn)
+
+        vel_err = np.where(vel_valid, vel_sp - vel, 0.0)
+        acc_sp = g.kpv3 * vel_err + self.vel_int - g.kdv3 * state.accel_ned_mps2
+        acc_sp = np.where(vel_valid, acc_sp, 0.0)
+        acc_sp += np.where(np.isfinite(sp.acc), sp.acc, 0.0)
+
+        # PX4 PositionControl::_accelerationControl: tilt from horizontal acceleration with
+        # gravity, collective from the vertical through the hover thrust.
+        body_z = np.empty((self.n, 3))
+        body_z[:, :2] = -acc_sp[:, :2]
+        body_z[:, 2] = GRAVITY_MPS2
+        body_z /= quat.norm(body_z)[:, None]
+        body_z, tilted = _limit_tilt(body_z, g)
+        collective = acc_sp[:, 2] * (self.hover_thr / GRAVITY_MPS2) - self.hover_thr
+        collective /= np.maximum(body_z[:, 2], 0.1)
+        collective = np.minimum(collective, -g.thr_min)
+        saturated_up = collective <= -g.thr_max
+        collective = np.maximum(collective, -g.thr_max)
+
+        # Integrators with PX4-style anti-windup: horizontally, remove the part of the error
+        # the tilt limit could not produce (gain 2/Kp); vertically, stop on thrust saturation.
+        if tilted.any():
+            acc_xy_lim = -body_z[:, :2] / body_z[:, 2:3] * GRAVITY_MPS2
+            excess = np.where(tilted[:, None], acc_sp[:, :2] - acc_xy_lim, 0.0)
+            vel_err[:, :2] -= 2.0 / g.kpv3[:, :2] * excess
+        vel_err[:, 2] = np.where(saturated_up & (vel_err[:, 2] < 0), 0.0, vel_err[:, 2])
+        integrate = vel_valid & active[:, None]
+        self.vel_int += np.where(integrate, g.kiv3 * vel_err * dt, 0.0)
+        np.minimum(np.maximum(self.vel_int, -GRAVITY_MPS2), GRAVITY_MPS2, out=self.vel_int)
+
+        # Heading: explicit yaw, integrated yaw rate, or hold.
+        yaw_valid = np.isfinite(sp.yaw)
+        rate_only = np.isfinite(sp.yawrate) & ~yaw_valid
+        yawrate = np.where(rate_only, sp.yawrate, 0.0)
+        yaw = np.where(yaw_valid, sp.yaw, self.yaw_hold + yawrate * dt)
+        self.yaw_hold = (yaw + np.pi) % (2 * np.pi) - np.pi
+        self.yawrate_ff = yawrate
+
+        thrust = body_z * collective[:, None]
+        self.thrust_sp = np.where(active[:, None], thrust, 0.0)
+        self.body_z_sp = np.where(active[:, None], body_z, self.body_z_sp)
+        self.vel_sp = np.where(vel_valid, vel_sp, 0.0)
+        self.q_sp = np.where(active[:, None], _body_z_to_attitude(body_z, self.yaw_hold), self.q_sp)
+
+    def update_attitude_rates(
+        self, state: QuadState, dt: float, active: np.ndarray, armed: np.ndarray
+    ) -> np.ndarray:
+        """Attitude and rate loops and the mixer; returns motor commands (N, 4) in [0, 1]."""
+        g = self.gains
+        q = state.quat_wxyz
+        # Reduced attitude (tilt) first, then yaw weighted in (PX4 AttitudeControl).
+        q_red = quat.multiply(_shortest_arc(quat.body_z(q), self.body_z_sp), q)
+        q_mix = quat.multiply(quat.conjugate(q_red), self.q_sp)
+        q_mix *= np.where(q_mix[:, 0] < 0, -1.0, 1.0)[:, None]
+        w = np.minimum(q_mix[:, 0], 1.0)
+        z = np.minimum(np.maximum(q_mix[:, 3], -1.0), 1.0)
+        yaw_part = np.zeros((self.n, 4))
+        yaw_part[:, 0] = np.cos(g.yaw_w * np.arccos(w))
+        yaw_part[:, 3] = np.sin(g.yaw_w * np.arcsin(z))
+        q_err = quat.multiply(quat.conjugate(q), quat.multiply(q_red, yaw_part))
+        sign = np.where(q_err[:, 0] < 0, -2.0, 2.0)
+        rate_sp = q_err[:, 1:] * sign[:, None] * g.att_gain3
+        # Yaw-rate feed-forward: world-z rate expressed in the body frame.
+        rate_sp += self.yawrate_ff[:, None] * quat.world_z_in_body(q)
+        rate_sp = np.minimum(np.maximum(rate_sp, -g.rate_max), g.rate_max)
+
+        omega = state.rates_frd_radps
+        err = rate_sp - omega
+        d_omega = (omega - self.prev_rates) / dt
+        self.prev_rates = omega
+        alpha = g.rate_p * err + self.rate_int - g.rate_d * d_omega
+        inertia = self.airframe.inertia_kgm2
+        torque = alpha * inertia + quat.cross(omega, omega * inertia)
+
+        t_avail = available_thrust_n(state.battery_voltage_v, self.airframe)
+        collective_n = quat.norm(self.thrust_sp) * self._nominal_total_n
+        cmd, saturated = self._mix(collective_n, torque, t_avail)
+
+        integrate = active & ~saturated
+        self.rate_int += np.where(integrate[:, None], g.rate_i * err * dt, 0.0)
+        np.minimum(np.maximum(self.rate_int, -20.0), 20.0, out=self.rate_int)
+
+        idle = np.where(armed, self.airframe.motor_idle_frac, 0.0)
+        return np.where(active[:, None], cmd, idle[:, None])
+
+    def _mix(
+        self, collective_n: np.ndarray, torque: np.ndarray, t_avail: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Allocate with saturation handling: roll/pitch first, then collective, yaw last."""
+        inv = self._alloc_inv  # columns: collective, roll, pitch, yaw
+        lo = self.airframe.motor_idle_frac * t_avail
+        hi = t_avail
+        u_t = collective_n[:, None] * inv[:, 0][None, :]
+        u_rp = torque[:, 0:1] * inv[:, 1][None, :] + torque[:, 1:2] * inv[:, 2][None, :]
+        u_y = torque[:, 2:3] * inv[:, 3][None, :]
+        # Roll/pitch larger than the motors' range: scale them down.
+        span = u_rp.max(axis=1) - u_rp.min(axis=1)
+        room = hi - lo
+        rp_scale = np.minimum(1.0, room / np.maximum(span, 1e-12))
+        u_rp = u_rp * rp_scale[:, None]
+        # Shift collective so roll/pitch fit inside [lo, hi].
+        t_each = u_t[:, 0]
+        t_each = np.minimum(np.maximum(t_each, lo - u_rp.min(axis=1)), hi - u_rp.max(axis=1))
+        base = t_each[:, None] + u_rp
+        # Yaw gets what is left.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            up = np.where(u_y > 0, (hi[:, None] - base) / u_y, np.inf)
+            dn = np.where(u_y < 0, (lo[:, None] - base) / u_y, np.inf)
+        k = np.minimum(np.maximum(np.minimum(up.min(axis=1), dn.min(axis=1)), 0.0), 1.0)
+        u = base + u_y * k[:, None]
+        saturated = (rp_scale < 1.0) | (k < 1.0) | (np.abs(t_each - u_t[:, 0]) > 1e-9)
+        cmd = np.minimum(np.maximum(u / t_avail[:, None], 0.0), 1.0)
+        return cmd, saturated
