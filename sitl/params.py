@@ -14,6 +14,8 @@ import struct
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
+MAV_PARAM_TYPE_INT8 = 2
+MAV_PARAM_TYPE_INT16 = 4
 MAV_PARAM_TYPE_INT32 = 6
 MAV_PARAM_TYPE_REAL32 = 9
 
@@ -21,7 +23,7 @@ MAV_PARAM_TYPE_REAL32 = 9
 @dataclass(frozen=True)
 class ParamDef:
     name: str
-    kind: int  # MAV_PARAM_TYPE_INT32 or MAV_PARAM_TYPE_REAL32
+    kind: int  # MAV_PARAM_TYPE_*: INT8, INT16, INT32 or REAL32
     default: float
     minimum: float
     maximum: float
@@ -38,8 +40,8 @@ def encode_value(kind: int, value: float, bytewise: bool) -> float:
     if kind == MAV_PARAM_TYPE_REAL32:
         return float(value)
     if bytewise:
-        return float(struct.unpack("<f", struct.pack("<i", int(value)))[0])
-    return float(int(value))
+        return float(struct.unpack("<f", struct.pack("<i", round(value)))[0])
+    return float(round(value))
 
 
 def decode_value(kind: int, raw: float, bytewise: bool) -> float:
@@ -90,8 +92,8 @@ class ParamTable:
         d = self.defs[i]
         if not d.minimum <= value <= d.maximum:
             return False
-        if d.kind == MAV_PARAM_TYPE_INT32:
-            value = float(int(value))
+        if d.kind != MAV_PARAM_TYPE_REAL32:
+            value = float(round(value))
         self._values[i] = value
         if self.on_change is not None:
             self.on_change(name, value)

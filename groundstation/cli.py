@@ -1,0 +1,42 @@
+"""The ``gs`` command. Subcommands import their modules only when run, so help is instant."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+USAGE = """usage: gs <command> [options]
+
+commands:
+  sitl     run the bundled multi-vehicle MAVLink simulator
+  bench    run benchmarks and print figures (gs bench sitl)
+
+Run 'gs <command> --help' for a command's options.
+"""
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help"):
+        sys.stdout.write(USAGE)
+        return 0
+    if args[0] == "--version":
+        from groundstation import __version__
+
+        sys.stdout.write(f"gs {__version__}\n")
+        return 0
+    command, rest = args[0], args[1:]
+    if command == "sitl":
+        from sitl.cli import main as sitl_main
+
+        return sitl_main(rest, prog="gs sitl")
+    if command == "bench":
+        from groundstation.bench.cli import main as bench_main
+
+        return bench_main(rest)
+    sys.stderr.write(f"gs: error: unknown command {command!r} (try 'gs --help')\n")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
