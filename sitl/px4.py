@@ -144,6 +144,10 @@ class Px4Vehicle(Vehicle):
     def param_defs(self) -> list[ParamDef]:
         return PX4_PARAMS
 
+    def do_disarm(self, reason: str = "") -> None:
+        super().do_disarm(reason)
+        self.text(MAV_SEVERITY_INFO, f"Disarmed by {reason or 'command'}")
+
     # ---- parameters ---------------------------------------------------------------------
     def param_changed(self, name: str, value: float) -> None:
         g, i = self.sim.gains, self.i
@@ -433,7 +437,6 @@ class Px4Vehicle(Vehicle):
             if self.was_flying and p["COM_DISARM_LAND"] > 0:
                 if now_s - max(self.landed_since(now_s), self.armed_at_s) >= p["COM_DISARM_LAND"]:
                     self.do_disarm("landing")
-                    self.text(MAV_SEVERITY_INFO, "Disarmed by landing")
                     return
             elif not self.was_flying and p["COM_DISARM_PRFLT"] > 0 and now_s - self.armed_at_s >= p["COM_DISARM_PRFLT"]:
                 self.do_disarm("auto preflight disarming")
