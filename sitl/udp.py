@@ -101,9 +101,15 @@ class UdpLink:
                 self.peers[addr] = now_s
         return out
 
+    def _pack(self, msg: mavlink.MAVLink_message) -> bytes:
+        # pymavlink's pack() stamps the link's sequence number but only send() advances it.
+        buf = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return bytes(buf)
+
     def queue(self, msg: mavlink.MAVLink_message) -> None:
         """Encode now (sequence number of this link) and send with the frame's batch."""
-        buf = msg.pack(self.mav)
+        buf = self._pack(msg)
         if self._out_bytes + len(buf) > MAX_DATAGRAM_BYTES:
             self.flush()
         self._out.append(buf)
@@ -138,7 +144,7 @@ class UdpLink:
             self.queue(msg)
             return
         try:
-            self.sock.sendto(msg.pack(self.mav), addr)
+            self.sock.sendto(self._pack(msg), addr)
             self.counters.tx_messages += 1
             self.counters.tx_datagrams += 1
         except OSError:
