@@ -66,6 +66,12 @@ MODE_NAMES = {
     (OFFBOARD, 0): "OFFBOARD",
     (STABILIZED, 0): "STABILIZED",
 }
+# Names PX4 uses in its messages (e.g. "Switching to Offboard is currently not available").
+HUMAN_NAMES = {
+    "MANUAL": "Manual", "ALTCTL": "Altitude", "POSCTL": "Position", "READY": "Ready", "TAKEOFF": "Takeoff",
+    "HOLD": "Hold", "MISSION": "Mission", "RTL": "Return", "LAND": "Land", "ACRO": "Acro",
+    "OFFBOARD": "Offboard", "STABILIZED": "Stabilized",
+}
 MANUAL_MODES = {(MANUAL, 0), (ALTCTL, 0), (POSCTL, 0), (ACRO, 0), (STABILIZED, 0)}
 NO_ARMING_MODES = {(AUTO, AUTO_RTL), (AUTO, AUTO_LAND)}
 
@@ -240,7 +246,7 @@ class Px4Vehicle(Vehicle):
         # Disarmed, any mode may be selected (UserModeIntention runs the check only when armed),
         # except those PX4 has no implementation of here.
         if reason is not None and (self.armed or reason == "Unsupported mode"):
-            self.text(MAV_SEVERITY_CRITICAL, f"Switching to {MODE_NAMES.get(mode, 'mode')} is currently not available")
+            self.text(MAV_SEVERITY_CRITICAL, f"Switching to {HUMAN_NAMES.get(MODE_NAMES.get(mode, ''), 'mode')} is currently not available")
             return MAV_RESULT_TEMPORARILY_REJECTED
         self.enter_mode(mode, now_s)
         return MAV_RESULT_ACCEPTED
@@ -367,7 +373,7 @@ class Px4Vehicle(Vehicle):
 
     def position_target(self, target: Target, now_s: float) -> None:
         self.target = target
-        self.target_times.append(now_s)
+        self.note_target(now_s, OFFBOARD_MIN_RATE_HZ)
         if self.main_sub == (OFFBOARD, 0) and self.failsafe_action_at is None:
             self.apply_target(target)
             if self.armed and (not self.landed or self._target_climbs(target)):

@@ -166,6 +166,7 @@ class Vehicle:
         self.rtl_target_alt = 0.0  # m above home
         self.target: Target | None = None
         self.target_times: deque[float] = deque(maxlen=64)
+        self.stream_start_s = 0.0
         self.last_gcs_heartbeat_s: float | None = None
         self.manual: tuple[float, float, float, float, float] | None = None  # x,y,z,r,t_s
         self.outbox: list[tuple[int, str]] = []  # STATUSTEXT (severity, text) to send
@@ -305,15 +306,18 @@ class Vehicle:
                         yaw=None if math.isnan(t.yaw) else t.yaw,
                         yawrate=None if math.isnan(t.yawrate) else t.yawrate)
 
+    def note_target(self, now_s: float, min_rate_hz: float) -> None:
+        """Track how long setpoints have streamed without a gap longer than 1/min_rate_hz."""
+        last = self.target_times[-1] if self.target_times else None
+        if last is None or now_s - last > 1.0 / min_rate_hz:
+            self.stream_start_s = now_s
+        self.target_times.append(now_s)
+
     def target_stream_ok(self, now_s: float, min_rate_hz: float, duration_s: float) -> bool:
         """Setpoints have arrived faster than ``min_rate_hz`` for at least ``duration_s``."""
-        times = [t for t in self.target_times if t >= now_s - duration_s - 1e-6]
-        if not times or now_s - times[-1] > 1.0 / min_rate_hz:
+        if not self.target_times or now_s - self.target_times[-1] > 1.0 / min_rate_hz:
             return False
-        if times[0] > now_s - duration_s + 1.0 / min_rate_hz:
-            return False
-        gaps = np.diff(times)
-        return bool((gaps <= 1.0 / min_rate_hz).all())
+        return now_s - self.stream_start_s >= duration_s - 1e-9
 
     # overridable speed/limits of phases
     def rtl_alt_m(self) -> float:
