@@ -116,7 +116,9 @@ def parse_world(data: Any, path: str) -> World:
     unknown = set(data) - {"obstacles"}
     if unknown:
         raise ConfigError(f"{path}: unknown key '{sorted(unknown)[0]}' (expected 'obstacles')")
-    items = data.get("obstacles") or []
+    items = data.get("obstacles")
+    if items is None:
+        items = []
     if not isinstance(items, list):
         raise ConfigError(f"{path}: 'obstacles' must be a list")
     boxes: list[Box] = []
