@@ -366,8 +366,12 @@ class Fleet:
 
     def _on_collision(self, event: Collision) -> None:
         v = self.sim.vehicles[event.vehicle]
-        what = {"drone": f"drone {int(event.other) + 1}", "obstacle": event.other, "hard_landing": "ground"}[event.kind]
-        label = "Hard landing" if event.kind == "hard_landing" else f"Collision with {what}"
+        if event.kind == "hard_landing":
+            label = "Hard landing"
+        elif event.kind == "drone":
+            label = f"Collision with drone {int(event.other) + 1}"
+        else:
+            label = f"Collision with {event.other}"
         v.text(MAV_SEVERITY_CRITICAL, f"{label} at {event.speed_mps:.1f} m/s")
 
     def send_frame(self) -> None:

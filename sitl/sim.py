@@ -44,7 +44,7 @@ class SimConfig:
     seed: int = 0
 
     def autopilot_of(self, i: int) -> str:
-        return self.autopilots[i] if len(self.autopilots) > 1 else self.autopilots[0]
+        return self.autopilots[i % len(self.autopilots)]
 
 
 def spawn_grid(n: int, spacing_m: float) -> np.ndarray:
