@@ -150,20 +150,28 @@ def _limit_tilt(body_z: np.ndarray, gains: ControlGains) -> tuple[np.ndarray, np
 
 
 def _body_z_to_attitude(body_z: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-    """Attitude whose body z axis is ``body_z`` and whose heading is ``yaw`` (PX4 convention)."""
-    y_c = np.zeros_like(body_z)
-    y_c[:, 0] = -np.sin(yaw)
-    y_c[:, 1] = np.cos(yaw)
-    x_b = quat.cross(y_c, body_z)
-    norm = quat.norm(x_b)
-    bad = norm < 1e-6  # thrust horizontal along the heading: keep a valid frame
-    if bad.any():
-        x_b[bad] = np.array([1.0, 0.0, 0.0])
-        norm[bad] = 1.0
-    x_b /= norm[:, None]
-    y_b = quat.cross(body_z, x_b)
-    r = np.stack([x_b, y_b, body_z], axis=-1)
-    return quat.from_matrix(r)
+    """Attitude with body z axis ``body_z`` and heading ``yaw``: the yaw rotation, then the
+    shortest tilt from the yawed frame's z axis onto ``body_z``."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    # body_z in the yawed frame (rotate by -yaw about z)
+    bx = c * body_z[:, 0] + s * body_z[:, 1]
+    by = -s * body_z[:, 0] + c * body_z[:, 1]
+    bz = body_z[:, 2]
+    tilt = np.empty((body_z.shape[0], 4))
+    tilt[:, 0] = 1.0 + bz
+    tilt[:, 1] = -by
+    tilt[:, 2] = bx
+    tilt[:, 3] = 0.0
+    norm = quat.norm(tilt)
+    flipped = norm < 1e-6
+    if flipped.any():
+        tilt[flipped] = np.array([0.0, 1.0, 0.0, 0.0])
+        norm[flipped] = 1.0
+    tilt /= norm[:, None]
+    q_yaw = np.zeros_like(tilt)
+    q_yaw[:, 0] = np.cos(yaw / 2)
+    q_yaw[:, 3] = np.sin(yaw / 2)
+    return quat.multiply(q_yaw, tilt)
 
 
 def _shortest_arc(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -199,6 +207,7 @@ class CascadeController:
         self.body_z_sp = np.tile([0.0, 0.0, 1.0], (n, 1))
         self._nominal_total_n = 4.0 * airframe.motor_max_thrust_n
         self._alloc_inv = np.linalg.inv(airframe.allocation_matrix())
+        self._inertia = airframe.inertia_kgm2
 
     def reset(self, mask: np.ndarray, state: QuadState) -> None:
         """Clear integrators and hold current heading for vehicles that are not flying."""
@@ -277,16 +286,33 @@ class CascadeController:
         """Attitude and rate loops and the mixer; returns motor commands (N, 4) in [0, 1]."""
         g = self.gains
         q = state.quat_wxyz
-        # Reduced attitude (tilt) first, then yaw weighted in (PX4 AttitudeControl).
-        q_red = quat.multiply(_shortest_arc(quat.body_z(q), self.body_z_sp), q)
-        q_mix = quat.multiply(quat.conjugate(q_red), self.q_sp)
+        # Reduced attitude (tilt) first, then yaw weighted in (PX4 AttitudeControl), worked in
+        # the body frame: the shortest arc from the body z axis to the desired one.
+        b = quat.rotate_inverse(q, self.body_z_sp)
+        arc = np.empty((self.n, 4))
+        arc[:, 0] = 1.0 + b[:, 2]
+        arc[:, 1] = -b[:, 1]
+        arc[:, 2] = b[:, 0]
+        arc[:, 3] = 0.0
+        norm = quat.norm(arc)
+        flipped = norm < 1e-6  # desired thrust exactly opposite: roll over about x
+        if flipped.any():
+            arc[flipped] = np.array([0.0, 1.0, 0.0, 0.0])
+            norm[flipped] = 1.0
+        arc /= norm[:, None]
+        # Remaining rotation to the full setpoint is a pure yaw in the reduced frame.
+        q_mix = quat.multiply(quat.conjugate(arc), quat.multiply(quat.conjugate(q), self.q_sp))
         q_mix *= np.where(q_mix[:, 0] < 0, -1.0, 1.0)[:, None]
         w = np.minimum(q_mix[:, 0], 1.0)
         z = np.minimum(np.maximum(q_mix[:, 3], -1.0), 1.0)
-        yaw_part = np.zeros((self.n, 4))
-        yaw_part[:, 0] = np.cos(g.yaw_w * np.arccos(w))
-        yaw_part[:, 3] = np.sin(g.yaw_w * np.arcsin(z))
-        q_err = quat.multiply(quat.conjugate(q), quat.multiply(q_red, yaw_part))
+        yw = np.cos(g.yaw_w * np.arccos(w))
+        yz = np.sin(g.yaw_w * np.arcsin(z))
+        # q_err = arc * [yw, 0, 0, yz]
+        q_err = np.empty((self.n, 4))
+        q_err[:, 0] = arc[:, 0] * yw - arc[:, 3] * yz
+        q_err[:, 1] = arc[:, 1] * yw + arc[:, 2] * yz
+        q_err[:, 2] = arc[:, 2] * yw - arc[:, 1] * yz
+        q_err[:, 3] = arc[:, 0] * yz + arc[:, 3] * yw
         sign = np.where(q_err[:, 0] < 0, -2.0, 2.0)
         rate_sp = q_err[:, 1:] * sign[:, None] * g.att_gain3
         # Yaw-rate feed-forward: world-z rate expressed in the body frame.
@@ -298,7 +324,7 @@ class CascadeController:
         d_omega = (omega - self.prev_rates) / dt
         self.prev_rates = omega
         alpha = g.rate_p * err + self.rate_int - g.rate_d * d_omega
-        inertia = self.airframe.inertia_kgm2
+        inertia = self._inertia
         torque = alpha * inertia + quat.cross(omega, omega * inertia)
 
         t_avail = available_thrust_n(state.battery_voltage_v, self.airframe)
@@ -319,24 +345,24 @@ class CascadeController:
         inv = self._alloc_inv  # columns: collective, roll, pitch, yaw
         lo = self.airframe.motor_idle_frac * t_avail
         hi = t_avail
-        u_t = collective_n[:, None] * inv[:, 0][None, :]
-        u_rp = torque[:, 0:1] * inv[:, 1][None, :] + torque[:, 1:2] * inv[:, 2][None, :]
-        u_y = torque[:, 2:3] * inv[:, 3][None, :]
+        u_rp = torque[:, :2] @ inv[:, 1:3].T
+        u_y = torque[:, 2:3] * inv[:, 3]
+        rp_max, rp_min = u_rp.max(axis=1), u_rp.min(axis=1)
         # Roll/pitch larger than the motors' range: scale them down.
-        span = u_rp.max(axis=1) - u_rp.min(axis=1)
-        room = hi - lo
-        rp_scale = np.minimum(1.0, room / np.maximum(span, 1e-12))
-        u_rp = u_rp * rp_scale[:, None]
+        span = rp_max - rp_min
+        rp_scale = np.minimum(1.0, (hi - lo) / np.maximum(span, 1e-12))
+        u_rp *= rp_scale[:, None]
+        rp_max *= rp_scale
+        rp_min *= rp_scale
         # Shift collective so roll/pitch fit inside [lo, hi].
-        t_each = u_t[:, 0]
-        t_each = np.minimum(np.maximum(t_each, lo - u_rp.min(axis=1)), hi - u_rp.max(axis=1))
-        base = t_each[:, None] + u_rp
-        # Yaw gets what is left.
+        wanted = collective_n * 0.25
+        t_each = np.minimum(np.maximum(wanted, lo - rp_min), hi - rp_max)
+        base = u_rp + t_each[:, None]
+        # Yaw gets what is left: the largest k in [0, 1] keeping every motor in range.
         with np.errstate(divide="ignore", invalid="ignore"):
-            up = np.where(u_y > 0, (hi[:, None] - base) / u_y, np.inf)
-            dn = np.where(u_y < 0, (lo[:, None] - base) / u_y, np.inf)
-        k = np.minimum(np.maximum(np.minimum(up.min(axis=1), dn.min(axis=1)), 0.0), 1.0)
+            room = np.where(u_y > 0, (hi[:, None] - base) / u_y, np.where(u_y < 0, (lo[:, None] - base) / u_y, np.inf))
+        k = np.minimum(np.maximum(room.min(axis=1), 0.0), 1.0)
         u = base + u_y * k[:, None]
-        saturated = (rp_scale < 1.0) | (k < 1.0) | (np.abs(t_each - u_t[:, 0]) > 1e-9)
+        saturated = (rp_scale < 1.0) | (k < 1.0) | (np.abs(t_each - wanted) > 1e-9)
         cmd = np.minimum(np.maximum(u / t_avail[:, None], 0.0), 1.0)
         return cmd, saturated

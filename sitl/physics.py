@@ -9,6 +9,7 @@ says the rotors need and sags under load, which lowers the thrust the motors can
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -69,7 +70,7 @@ def initial_state(pos_ned_m: np.ndarray, yaw_rad: np.ndarray, airframe: Airframe
 
 
 def state_of_charge(used_mah: np.ndarray, airframe: Airframe) -> np.ndarray:
-    return np.clip(1.0 - used_mah / airframe.battery_capacity_mah, 0.0, 1.0)
+    return np.minimum(np.maximum(1.0 - used_mah / airframe.battery_capacity_mah, 0.0), 1.0)
 
 
 def open_circuit_voltage(soc: np.ndarray, airframe: Airframe) -> np.ndarray:
@@ -86,6 +87,15 @@ def available_thrust_n(voltage_v: np.ndarray, airframe: Airframe) -> np.ndarray:
     return airframe.motor_max_thrust_n * (voltage_v / full_voltage(airframe)) ** 2
 
 
+@functools.lru_cache(maxsize=8)
+def _constants(airframe: Airframe) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """Per-airframe arrays the step needs, computed once."""
+    alloc_t = airframe.allocation_matrix().T.copy()
+    momentum = 1.0 / (np.sqrt(2 * AIR_DENSITY_KGPM3 * airframe.rotor_disc_area_m2)
+                      * airframe.figure_of_merit * airframe.drive_efficiency)
+    return alloc_t, airframe.inertia_kgm2, float(momentum), full_voltage(airframe)
+
+
 def step(
     state: QuadState,
     motor_cmd: np.ndarray,
@@ -99,13 +109,14 @@ def step(
     ``motor_cmd`` is ``(N, 4)`` in [0, 1] of each motor's available thrust (0 = stopped).
     Semi-implicit Euler: velocities first, then positions with the new velocities.
     """
+    alloc_t, inertia, momentum, v_full = _constants(airframe)
     cmd = np.minimum(np.maximum(motor_cmd, 0.0), 1.0)
-    t_avail = available_thrust_n(state.battery_voltage_v, airframe)
+    t_avail = airframe.motor_max_thrust_n * (state.battery_voltage_v / v_full) ** 2
     target = cmd * t_avail[:, None]
     lag = 1.0 - np.exp(-dt / airframe.motor_time_constant_s)
     thrust = state.motor_thrust_n + (target - state.motor_thrust_n) * lag
 
-    wrench = thrust @ airframe.allocation_matrix().T  # (N, 4): T, tau_x, tau_y, tau_z
+    wrench = thrust @ alloc_t  # (N, 4): T, tau_x, tau_y, tau_z
     collective = wrench[:, 0]
     torque = wrench[:, 1:]
 
@@ -117,7 +128,6 @@ def step(
         force = force + extra_force_ned_n
     accel = force / airframe.mass_kg
 
-    inertia = airframe.inertia_kgm2
     omega = state.rates_frd_radps
     gyro = quat.cross(omega, omega * inertia)
     omega_dot = (torque - gyro - airframe.rate_damping_nmsprad * omega) / inertia
@@ -138,14 +148,19 @@ def step(
         if resting.any():
             vel[resting] = 0.0
             omega[resting] = 0.0
-            _, _, yaw = quat.to_euler(q[resting])
-            zeros = np.zeros(yaw.shape)
-            q[resting] = quat.from_euler(zeros, zeros, yaw)
+            # Sit level, keeping the heading: q = [cos(yaw/2), 0, 0, sin(yaw/2)].
+            tilted = resting & ((q[:, 1] != 0.0) | (q[:, 2] != 0.0))
+            if tilted.any():
+                w, x, y, z = q[tilted].T
+                yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+                level = np.zeros((yaw.shape[0], 4))
+                level[:, 0] = np.cos(yaw / 2)
+                level[:, 3] = np.sin(yaw / 2)
+                q[tilted] = level
     on_ground = pos[:, 2] >= -GROUND_EPS_M
 
     # Battery: electrical power from momentum theory, P = T^1.5 / sqrt(2 rho A) / (FM * eta).
-    ideal_w = np.sum(thrust**1.5, axis=1) / np.sqrt(2 * AIR_DENSITY_KGPM3 * airframe.rotor_disc_area_m2)
-    power_w = ideal_w / (airframe.figure_of_merit * airframe.drive_efficiency)
+    power_w = (thrust * np.sqrt(thrust)).sum(axis=1) * momentum
     voltage_prev = np.maximum(state.battery_voltage_v, 1e-3)
     current = power_w / voltage_prev + airframe.avionics_current_a
     used = state.battery_used_mah + current * dt * (1000.0 / 3600.0)

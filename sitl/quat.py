@@ -14,7 +14,7 @@ from scipy.spatial.transform import Rotation
 def multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
     bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out = np.empty(a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape))
     out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
     out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
     out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
@@ -37,7 +37,7 @@ def norm(v: np.ndarray) -> np.ndarray:
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross products of ``(N, 3)`` arrays (np.cross is slow for small N)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out = np.empty(a.shape if a.shape == b.shape else np.broadcast_shapes(a.shape, b.shape))
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     out[..., 0] = a1 * b2 - a2 * b1
@@ -54,6 +54,13 @@ def body_z(q: np.ndarray) -> np.ndarray:
     out[..., 1] = 2 * (y * z - w * x)
     out[..., 2] = 1 - 2 * (x * x + y * y)
     return out
+
+
+def rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """World vectors ``(N, 3)`` expressed in the body frame: ``R(q).T @ v`` row by row."""
+    u = -q[..., 1:]
+    t = 2.0 * cross(u, v)
+    return v + q[..., 0:1] * t + cross(u, t)
 
 
 def world_z_in_body(q: np.ndarray) -> np.ndarray:
