@@ -184,6 +184,9 @@ def main(argv: Sequence[str] | None = None, prog: str = "gs sitl") -> int:
 
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
+    if not args.quiet and args.drones > 254:
+        sys.stderr.write(f"{prog}: warning: more than 254 drones: system ids repeat from vehicle 255 on "
+                         "(255 -> sysid 1); tell those vehicles apart by their API ports\n")
     if not args.quiet:
         sys.stderr.write(
             f"{prog}: {args.drones} x {','.join(sorted(set(autopilots)))} on {args.gcs_host}: "

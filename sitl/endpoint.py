@@ -79,7 +79,7 @@ class Fleet:
         self.links: list[tuple[UdpLink, UdpLink]] = []
         try:
             for i in range(sim.n):
-                sysid = i + 1
+                sysid = sim.vehicles[i].sysid
                 gcs = UdpLink(
                     "gcs", sysid,
                     (ports.bind_host, ports.gcs_local_base + i if ports.gcs_local_base else 0),
