@@ -7,6 +7,7 @@ physics expects and names the file and key of anything malformed.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, fields
 from importlib import resources
@@ -175,7 +176,7 @@ def parse_airframe(data: Any, path: str) -> Airframe:
     soc = curves["battery_ocv_soc"]
     if len(soc) != len(curves["battery_ocv_cell"]):
         raise ConfigError(f"{path}: 'battery_ocv_soc' and 'battery_ocv_cell' differ in length")
-    if soc[0] != 0.0 or soc[-1] != 1.0 or any(b <= a for a, b in zip(soc, soc[1:], strict=False)):
+    if soc[0] != 0.0 or soc[-1] != 1.0 or any(b <= a for a, b in itertools.pairwise(soc)):
         raise ConfigError(f"{path}: 'battery_ocv_soc' must rise strictly from 0.0 to 1.0")
     if values["motor_max_thrust_n"] * 4 <= values["mass_kg"] * GRAVITY_MPS2:
         raise ConfigError(f"{path}: key 'motor_max_thrust' too small: four motors cannot lift 'mass'")

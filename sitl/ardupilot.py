@@ -11,6 +11,7 @@ hovers; the GCS failsafe counts only heartbeats from SYSID_MYGCS; LAND disarms o
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -51,15 +52,27 @@ from sitl.vehicle import (
     Vehicle,
 )
 
+if TYPE_CHECKING:
+    from sitl.sim import Simulation
+
 MAV_AUTOPILOT_ARDUPILOTMEGA = 3
 FORCE_ARM_MAGIC = 2989  # ArduPilot's magic_force_arm_value; disarm uses 21196
 
 STABILIZE, ACRO, ALT_HOLD, AUTO, GUIDED, LOITER, RTL, CIRCLE, LAND = 0, 1, 2, 3, 4, 5, 6, 7, 9
 POSHOLD, BRAKE, SMART_RTL = 16, 17, 21
 MODE_NAMES = {
-    STABILIZE: "STABILIZE", ACRO: "ACRO", ALT_HOLD: "ALT_HOLD", AUTO: "AUTO", GUIDED: "GUIDED",
-    LOITER: "LOITER", RTL: "RTL", CIRCLE: "CIRCLE", LAND: "LAND", POSHOLD: "POSHOLD",
-    BRAKE: "BRAKE", SMART_RTL: "SMART_RTL",
+    STABILIZE: "STABILIZE",
+    ACRO: "ACRO",
+    ALT_HOLD: "ALT_HOLD",
+    AUTO: "AUTO",
+    GUIDED: "GUIDED",
+    LOITER: "LOITER",
+    RTL: "RTL",
+    CIRCLE: "CIRCLE",
+    LAND: "LAND",
+    POSHOLD: "POSHOLD",
+    BRAKE: "BRAKE",
+    SMART_RTL: "SMART_RTL",
 }
 PILOT_MODES = {STABILIZE, ACRO, ALT_HOLD, LOITER, POSHOLD}
 ARMABLE_MODES = {STABILIZE, ACRO, ALT_HOLD, LOITER, POSHOLD, GUIDED}
@@ -71,6 +84,7 @@ _WP = "libraries/AC_WPNav/AC_WPNav.cpp"
 _BATT = "libraries/AP_BattMonitor/AP_BattMonitor_Params.cpp"
 _FENCE = "libraries/AC_Fence/AC_Fence.cpp"
 
+# fmt: off
 AP_PARAMS = [
     ParamDef("WPNAV_SPEED", F32, 1000.0, 20.0, 2000.0, "cm/s", f"horizontal speed in GUIDED and auto; {_WP}"),
     ParamDef("WPNAV_SPEED_UP", F32, 250.0, 10.0, 1000.0, "cm/s", f"climb speed in auto modes; {_WP}"),
@@ -102,6 +116,7 @@ AP_PARAMS = [
     ParamDef("FENCE_RADIUS", F32, 300.0, 30.0, 10000.0, "m", f"circular fence about home; {_FENCE}"),
     ParamDef("FENCE_ALT_MAX", F32, 100.0, 10.0, 1000.0, "m", f"fence ceiling above home; {_FENCE}"),
 ]
+# fmt: on
 
 
 class ArduCopterVehicle(Vehicle):
@@ -111,7 +126,7 @@ class ArduCopterVehicle(Vehicle):
     CAPABILITIES = 1 | 4 | 8 | 64 | 128 | 256 | 2048 | 8192 | 16384 | 131072
     FLIGHT_SW_VERSION = (4 << 24) | (5 << 16) | (7 << 8) | 255  # 4.5.7, FIRMWARE_VERSION_TYPE_OFFICIAL
 
-    def __init__(self, sim, i):  # type: ignore[no-untyped-def]
+    def __init__(self, sim: Simulation, i: int) -> None:
         self.mode = STABILIZE
         self.failsafe = ""
         self.gcs_failsafe = False
@@ -285,8 +300,12 @@ class ArduCopterVehicle(Vehicle):
             return MAV_RESULT_FAILED
         if self.mode != GUIDED:
             self.enter_mode(GUIDED, now)
-        self.position_target(Target(world, np.full(3, np.nan), np.full(3, np.nan),
-                                    p[3] if math.isfinite(p[3]) else math.nan, math.nan, now), now)
+        self.position_target(
+            Target(
+                world, np.full(3, np.nan), np.full(3, np.nan), p[3] if math.isfinite(p[3]) else math.nan, math.nan, now
+            ),
+            now,
+        )
         return MAV_RESULT_ACCEPTED
 
     def _global_to_world(self, lat: float, lon: float, alt: float, frame: int) -> np.ndarray | None:
@@ -308,7 +327,12 @@ class ArduCopterVehicle(Vehicle):
         self.apply_target(target)
 
     def check_local_frame(self, frame: int) -> None:
-        if frame not in (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
+        if frame not in (
+            MAV_FRAME_LOCAL_NED,
+            MAV_FRAME_LOCAL_OFFSET_NED,
+            MAV_FRAME_BODY_NED,
+            MAV_FRAME_BODY_OFFSET_NED,
+        ):
             if self.mode == GUIDED and not self.landed:
                 self.start_hold(self.sim.t_s)
                 self.behaviour = Behaviour.EXTERNAL

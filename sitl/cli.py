@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import NoReturn
 
@@ -22,7 +22,7 @@ class OneLineParser(argparse.ArgumentParser):
         raise SystemExit(EXIT_USAGE)
 
 
-def _positive_int(limit: int):  # type: ignore[no-untyped-def]
+def _positive_int(limit: int) -> Callable[[str], int]:
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -55,16 +55,16 @@ def _port(text: str) -> int:
     return value
 
 
-def _triple(name: str):  # type: ignore[no-untyped-def]
+def _triple(name: str) -> Callable[[str], tuple[float, float, float]]:
     def parse(text: str) -> tuple[float, float, float]:
         parts = text.split(",")
         try:
-            values = tuple(float(p) for p in parts)
+            values = [float(p) for p in parts]
         except ValueError:
-            values = ()
+            values = []
         if len(values) != 3 or any(v != v for v in values):
             raise argparse.ArgumentTypeError(f"expected {name} as three comma-separated numbers, got {text!r}")
-        return values  # type: ignore[return-value]
+        return (values[0], values[1], values[2])
 
     return parse
 
@@ -90,20 +90,30 @@ def build_parser(prog: str = "gs sitl") -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--drones", type=_positive_int(1024), default=1, help="number of vehicles (default 1)")
-    p.add_argument("--autopilot", default="px4",
-                   help="px4, ardupilot, or a comma list cycled over the vehicles (default px4)")
+    p.add_argument(
+        "--autopilot", default="px4", help="px4, ardupilot, or a comma list cycled over the vehicles (default px4)"
+    )
     timing = p.add_mutually_exclusive_group()
     timing.add_argument("--speed", type=_positive_float, default=1.0, help="simulation speed factor (default 1)")
     timing.add_argument("--lockstep", action="store_true", help="run as fast as possible")
     p.add_argument("--duration", type=_positive_float, help="stop after this many simulated seconds")
     p.add_argument("--gcs-host", default="127.0.0.1", help="address the vehicles send to (default 127.0.0.1)")
     p.add_argument("--gcs-port", type=_port, default=14550, help="GCS port every vehicle sends to (default 14550)")
-    p.add_argument("--api-base-port", type=_port, default=14540,
-                   help="vehicle i also sends to this port + i (default 14540)")
-    p.add_argument("--gcs-local-base", type=_port, default=18570,
-                   help="vehicle i binds its GCS link to this port + i; 0 picks free ports (default 18570)")
-    p.add_argument("--api-local-base", type=_port, default=14580,
-                   help="vehicle i binds its API link to this port + i; 0 picks free ports (default 14580)")
+    p.add_argument(
+        "--api-base-port", type=_port, default=14540, help="vehicle i also sends to this port + i (default 14540)"
+    )
+    p.add_argument(
+        "--gcs-local-base",
+        type=_port,
+        default=18570,
+        help="vehicle i binds its GCS link to this port + i; 0 picks free ports (default 18570)",
+    )
+    p.add_argument(
+        "--api-local-base",
+        type=_port,
+        default=14580,
+        help="vehicle i binds its API link to this port + i; 0 picks free ports (default 14580)",
+    )
     p.add_argument("--spacing", type=_positive_float, default=3.0, help="spawn grid spacing in m (default 3)")
     p.add_argument("--origin", type=_triple("LAT,LON,ALT"), help="geodetic origin (default PX4 SITL home)")
     p.add_argument("--world", type=Path, help="world YAML with obstacles and gates")
@@ -111,8 +121,14 @@ def build_parser(prog: str = "gs sitl") -> argparse.ArgumentParser:
     p.add_argument("--wind", type=_triple("N,E,D m/s"), default=(0.0, 0.0, 0.0), help="mean wind N,E,D in m/s")
     p.add_argument("--gusts", type=float, default=0.0, help="gust standard deviation in m/s (default 0)")
     p.add_argument("--seed", type=int, default=0, help="random seed for the gusts (default 0)")
-    p.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
-                   help="set an autopilot parameter on every vehicle that has it (repeatable)")
+    p.add_argument(
+        "--param",
+        type=_param,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set an autopilot parameter on every vehicle that has it (repeatable)",
+    )
     p.add_argument("--summary", type=Path, help="write a JSON ground-truth summary here on exit")
     p.add_argument("--force", action="store_true", help="overwrite an existing --summary file")
     p.add_argument("--quiet", action="store_true", help="no status line")
@@ -154,8 +170,15 @@ def main(argv: Sequence[str] | None = None, prog: str = "gs sitl") -> int:
     if not (-90 <= origin.lat_deg <= 90 and -180 <= origin.lon_deg <= 180):
         parser.error(f"argument --origin: latitude/longitude out of range: {origin.lat_deg},{origin.lon_deg}")
     config = SimConfig(
-        drones=args.drones, autopilots=autopilots, origin=origin, spacing_m=args.spacing,
-        airframe=airframe, world=world, wind_mean_ned_mps=args.wind, gust_std_mps=args.gusts, seed=args.seed,
+        drones=args.drones,
+        autopilots=autopilots,
+        origin=origin,
+        spacing_m=args.spacing,
+        airframe=airframe,
+        world=world,
+        wind_mean_ned_mps=args.wind,
+        gust_std_mps=args.gusts,
+        seed=args.seed,
     )
     sim = Simulation(config)
     for name, value in args.param:
@@ -167,17 +190,21 @@ def main(argv: Sequence[str] | None = None, prog: str = "gs sitl") -> int:
                 d = v.params.by_name(name)[1]  # type: ignore[index]
                 parser.error(f"argument --param: {name}={value:g} outside [{d.minimum:g}, {d.maximum:g}]")
     ports = Ports(
-        host=args.gcs_host, gcs_port=args.gcs_port, api_base_port=args.api_base_port,
-        gcs_local_base=args.gcs_local_base, api_local_base=args.api_local_base,
+        host=args.gcs_host,
+        gcs_port=args.gcs_port,
+        api_base_port=args.api_base_port,
+        gcs_local_base=args.gcs_local_base,
+        api_local_base=args.api_local_base,
     )
     try:
         fleet = Fleet(sim, ports)
     except OSError as exc:
-        sys.stderr.write(f"{prog}: error: cannot open the vehicle UDP ports ({exc.strerror}); "
-                         "another SITL may be running, or use --gcs-local-base 0 --api-local-base 0\n")
+        sys.stderr.write(
+            f"{prog}: error: cannot open the vehicle UDP ports ({exc.strerror}); "
+            "another SITL may be running, or use --gcs-local-base 0 --api-local-base 0\n"
+        )
         return 1
-    runner = Runner(sim, fleet, speed=None if args.lockstep else args.speed,
-                    status=None if args.quiet else sys.stderr)
+    runner = Runner(sim, fleet, speed=None if args.lockstep else args.speed, status=None if args.quiet else sys.stderr)
 
     def stop(signum: int, frame: object) -> None:
         runner.stop_requested = True
@@ -185,8 +212,10 @@ def main(argv: Sequence[str] | None = None, prog: str = "gs sitl") -> int:
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
     if not args.quiet and args.drones > 254:
-        sys.stderr.write(f"{prog}: warning: more than 254 drones: system ids repeat from vehicle 255 on "
-                         "(255 -> sysid 1); tell those vehicles apart by their API ports\n")
+        sys.stderr.write(
+            f"{prog}: warning: more than 254 drones: system ids repeat from vehicle 255 on "
+            "(255 -> sysid 1); tell those vehicles apart by their API ports\n"
+        )
     if not args.quiet:
         sys.stderr.write(
             f"{prog}: {args.drones} x {','.join(sorted(set(autopilots)))} on {args.gcs_host}: "

@@ -222,9 +222,7 @@ class CascadeController:
         self.q_sp[mask] = state.quat_wxyz[mask]
         self.body_z_sp[mask] = quat.body_z(state.quat_wxyz[mask])
 
-    def update_position(
-        self, state: QuadState, sp: Setpoints, dt: float, active: np.ndarray
-    ) -> None:
+    def update_position(self, state: QuadState, sp: Setpoints, dt: float, active: np.ndarray) -> None:
         """Position and velocity loops: new thrust vector and attitude setpoints."""
         g = self.gains
         pos, vel = state.pos_ned_m, state.vel_ned_mps
@@ -280,9 +278,7 @@ class CascadeController:
         self.vel_sp = np.where(vel_valid, vel_sp, 0.0)
         self.q_sp = np.where(active[:, None], _body_z_to_attitude(body_z, self.yaw_hold), self.q_sp)
 
-    def update_attitude_rates(
-        self, state: QuadState, dt: float, active: np.ndarray, armed: np.ndarray
-    ) -> np.ndarray:
+    def update_attitude_rates(self, state: QuadState, dt: float, active: np.ndarray, armed: np.ndarray) -> np.ndarray:
         """Attitude and rate loops and the mixer; returns motor commands (N, 4) in [0, 1]."""
         g = self.gains
         q = state.quat_wxyz
@@ -338,9 +334,7 @@ class CascadeController:
         idle = np.where(armed, self.airframe.motor_idle_frac, 0.0)
         return np.where(active[:, None], cmd, idle[:, None])
 
-    def _mix(
-        self, collective_n: np.ndarray, torque: np.ndarray, t_avail: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def _mix(self, collective_n: np.ndarray, torque: np.ndarray, t_avail: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Allocate with saturation handling: roll/pitch first, then collective, yaw last."""
         inv = self._alloc_inv  # columns: collective, roll, pitch, yaw
         lo = self.airframe.motor_idle_frac * t_avail

@@ -81,12 +81,14 @@ class Fleet:
             for i in range(sim.n):
                 sysid = sim.vehicles[i].sysid
                 gcs = UdpLink(
-                    "gcs", sysid,
+                    "gcs",
+                    sysid,
                     (ports.bind_host, ports.gcs_local_base + i if ports.gcs_local_base else 0),
                     (ports.host, ports.gcs_port),
                 )
                 api = UdpLink(
-                    "api", sysid,
+                    "api",
+                    sysid,
                     (ports.bind_host, ports.api_local_base + i if ports.api_local_base else 0),
                     (ports.host, ports.api_base_port + i),
                 )
@@ -176,8 +178,9 @@ class Fleet:
         p = [msg.param1, msg.param2, msg.param3, msg.param4, x, y, msg.z]
         self._command(v, link, msg, addr, p, msg.frame)
 
-    def _command(self, v: Vehicle, link: UdpLink, msg: mavlink.MAVLink_message, addr: Address,
-                 p: list[float], frame: int | None) -> None:
+    def _command(
+        self, v: Vehicle, link: UdpLink, msg: mavlink.MAVLink_message, addr: Address, p: list[float], frame: int | None
+    ) -> None:
         self.commands_received += 1
         cmd = msg.command
         result = MAV_RESULT_UNSUPPORTED
@@ -273,8 +276,12 @@ class Fleet:
         try:
             v.check_local_frame(msg.coordinate_frame)  # type: ignore[attr-defined]
             pos, vel, acc, yaw, yawrate = decode_typemask(
-                msg.type_mask, (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz),
-                (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate,
+                msg.type_mask,
+                (msg.x, msg.y, msg.z),
+                (msg.vx, msg.vy, msg.vz),
+                (msg.afx, msg.afy, msg.afz),
+                msg.yaw,
+                msg.yaw_rate,
             )
         except RejectedTarget as exc:
             self._reject(v, str(exc))
@@ -282,8 +289,9 @@ class Fleet:
         target = self._local_target(v, msg.coordinate_frame, pos, vel, acc, yaw, yawrate)
         v.position_target(target, self.sim.t_s)
 
-    def _local_target(self, v: Vehicle, frame: int, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray,
-                      yaw: float, yawrate: float) -> Target:
+    def _local_target(
+        self, v: Vehicle, frame: int, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, yaw: float, yawrate: float
+    ) -> Target:
         sim, i = self.sim, v.i
         heading = sim.yaw(i)
         c, s = math.cos(heading), math.sin(heading)
@@ -313,7 +321,7 @@ class Fleet:
 
     def _on_target_global(self, v: Vehicle, link: UdpLink, msg: mavlink.MAVLink_message, addr: Address) -> None:
         frame = msg.coordinate_frame
-        allowed = (MAV_FRAME_GLOBAL_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+        allowed: tuple[int, ...] = (MAV_FRAME_GLOBAL_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
         if v.AUTOPILOT == 3:
             allowed = (*allowed, MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_RELATIVE_ALT)
         if frame not in allowed:
@@ -321,8 +329,12 @@ class Fleet:
             return
         try:
             pos, vel, acc, yaw, yawrate = decode_typemask(
-                msg.type_mask, (msg.lat_int / 1e7, msg.lon_int / 1e7, msg.alt), (msg.vx, msg.vy, msg.vz),
-                (msg.afx, msg.afy, msg.afz), msg.yaw, msg.yaw_rate,
+                msg.type_mask,
+                (msg.lat_int / 1e7, msg.lon_int / 1e7, msg.alt),
+                (msg.vx, msg.vy, msg.vz),
+                (msg.afx, msg.afy, msg.afz),
+                msg.yaw,
+                msg.yaw_rate,
             )
         except RejectedTarget as exc:
             self._reject(v, str(exc))

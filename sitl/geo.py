@@ -25,9 +25,7 @@ class Origin:
 
 
 def world_to_geodetic(ned: np.ndarray, origin: Origin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    lat, lon, alt = pymap3d.ned2geodetic(
-        ned[:, 0], ned[:, 1], ned[:, 2], origin.lat_deg, origin.lon_deg, origin.alt_m
-    )
+    lat, lon, alt = pymap3d.ned2geodetic(ned[:, 0], ned[:, 1], ned[:, 2], origin.lat_deg, origin.lon_deg, origin.alt_m)
     return np.asarray(lat), np.asarray(lon), np.asarray(alt)
 
 
@@ -36,16 +34,12 @@ def geodetic_to_world(lat: np.ndarray, lon: np.ndarray, alt: np.ndarray, origin:
     return np.column_stack([np.atleast_1d(n), np.atleast_1d(e), np.atleast_1d(d)])
 
 
-def geodetic_to_local(
-    lat: np.ndarray, lon: np.ndarray, alt: np.ndarray, home: np.ndarray
-) -> np.ndarray:
+def geodetic_to_local(lat: np.ndarray, lon: np.ndarray, alt: np.ndarray, home: np.ndarray) -> np.ndarray:
     """NED about each row of ``home`` (N, 3: lat deg, lon deg, alt m)."""
     n, e, d = pymap3d.geodetic2ned(lat, lon, alt, home[:, 0], home[:, 1], home[:, 2])
     return np.column_stack([np.atleast_1d(n), np.atleast_1d(e), np.atleast_1d(d)])
 
 
 def local_to_geodetic(local: np.ndarray, home: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    lat, lon, alt = pymap3d.ned2geodetic(
-        local[:, 0], local[:, 1], local[:, 2], home[:, 0], home[:, 1], home[:, 2]
-    )
+    lat, lon, alt = pymap3d.ned2geodetic(local[:, 0], local[:, 1], local[:, 2], home[:, 0], home[:, 1], home[:, 2])
     return np.atleast_1d(lat), np.atleast_1d(lon), np.atleast_1d(alt)

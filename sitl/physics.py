@@ -91,8 +91,11 @@ def available_thrust_n(voltage_v: np.ndarray, airframe: Airframe) -> np.ndarray:
 def _constants(airframe: Airframe) -> tuple[np.ndarray, np.ndarray, float, float]:
     """Per-airframe arrays the step needs, computed once."""
     alloc_t = airframe.allocation_matrix().T.copy()
-    momentum = 1.0 / (np.sqrt(2 * AIR_DENSITY_KGPM3 * airframe.rotor_disc_area_m2)
-                      * airframe.figure_of_merit * airframe.drive_efficiency)
+    momentum = 1.0 / (
+        np.sqrt(2 * AIR_DENSITY_KGPM3 * airframe.rotor_disc_area_m2)
+        * airframe.figure_of_merit
+        * airframe.drive_efficiency
+    )
     return alloc_t, airframe.inertia_kgm2, float(momentum), full_voltage(airframe)
 
 
@@ -165,9 +168,7 @@ def step(
     current = power_w / voltage_prev + airframe.avionics_current_a
     used = state.battery_used_mah + current * dt * (1000.0 / 3600.0)
     soc = state_of_charge(used, airframe)
-    voltage = np.maximum(
-        open_circuit_voltage(soc, airframe) - current * airframe.battery_internal_resistance_ohm, 0.0
-    )
+    voltage = np.maximum(open_circuit_voltage(soc, airframe) - current * airframe.battery_internal_resistance_ohm, 0.0)
     accel_out = (vel - state.vel_ned_mps) / dt if below.any() else accel
 
     new = replace(

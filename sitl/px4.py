@@ -13,6 +13,7 @@ parameter files named in each entry's description.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -46,6 +47,9 @@ from sitl.vehicle import (
     Vehicle,
 )
 
+if TYPE_CHECKING:
+    from sitl.sim import Simulation
+
 MAV_AUTOPILOT_PX4 = 12
 MAV_TYPE_GCS = 6
 
@@ -68,9 +72,18 @@ MODE_NAMES = {
 }
 # Names PX4 uses in its messages (e.g. "Switching to Offboard is currently not available").
 HUMAN_NAMES = {
-    "MANUAL": "Manual", "ALTCTL": "Altitude", "POSCTL": "Position", "READY": "Ready", "TAKEOFF": "Takeoff",
-    "HOLD": "Hold", "MISSION": "Mission", "RTL": "Return", "LAND": "Land", "ACRO": "Acro",
-    "OFFBOARD": "Offboard", "STABILIZED": "Stabilized",
+    "MANUAL": "Manual",
+    "ALTCTL": "Altitude",
+    "POSCTL": "Position",
+    "READY": "Ready",
+    "TAKEOFF": "Takeoff",
+    "HOLD": "Hold",
+    "MISSION": "Mission",
+    "RTL": "Return",
+    "LAND": "Land",
+    "ACRO": "Acro",
+    "OFFBOARD": "Offboard",
+    "STABILIZED": "Stabilized",
 }
 MANUAL_MODES = {(MANUAL, 0), (ALTCTL, 0), (POSCTL, 0), (ACRO, 0), (STABILIZED, 0)}
 NO_ARMING_MODES = {(AUTO, AUTO_RTL), (AUTO, AUTO_LAND)}
@@ -82,6 +95,7 @@ OFFBOARD_MIN_STREAM_S = 1.0
 _SRC_MPC = "src/modules/mc_pos_control (PX4 parameter reference)"
 _SRC_COM = "src/modules/commander/commander_params.yaml"
 
+# fmt: off
 PX4_PARAMS = [
     ParamDef("MIS_TAKEOFF_ALT", F32, 2.5, 0.0, 1000.0, "m", "takeoff altitude above home; navigator/mission_params.yaml"),
     ParamDef("MPC_TKO_SPEED", F32, 1.5, 0.6, 5.0, "m/s", f"takeoff climb rate; {_SRC_MPC}"),
@@ -128,6 +142,7 @@ PX4_PARAMS = [
     ParamDef("GF_MAX_HOR_DIST", F32, 0.0, 0.0, 10000.0, "m", "horizontal fence radius about home (0 off); geofence_params.c"),
     ParamDef("GF_MAX_VER_DIST", F32, 0.0, 0.0, 10000.0, "m", "fence height above home (0 off); geofence_params.c"),
 ]
+# fmt: on
 
 
 class Px4Vehicle(Vehicle):
@@ -137,7 +152,7 @@ class Px4Vehicle(Vehicle):
     CAPABILITIES = 1 | 2 | 4 | 8 | 16 | 64 | 128 | 256 | 8192 | 16384 | 32768
     FLIGHT_SW_VERSION = (1 << 24) | (15 << 16) | (0 << 8) | 255  # v1.15.0, FIRMWARE_VERSION_TYPE_OFFICIAL
 
-    def __init__(self, sim, i):  # type: ignore[no-untyped-def]
+    def __init__(self, sim: Simulation, i: int) -> None:
         self.main_sub = (AUTO, AUTO_LOITER)
         self.failsafe_action_at: float | None = None
         self.failsafe_action = 0
@@ -158,10 +173,16 @@ class Px4Vehicle(Vehicle):
     def param_changed(self, name: str, value: float) -> None:
         g, i = self.sim.gains, self.i
         simple = {
-            "MPC_XY_P": g.xy_p, "MPC_Z_P": g.z_p, "MPC_XY_VEL_P_ACC": g.xy_vel_p,
-            "MPC_XY_VEL_I_ACC": g.xy_vel_i, "MPC_XY_VEL_D_ACC": g.xy_vel_d,
-            "MPC_Z_VEL_P_ACC": g.z_vel_p, "MPC_Z_VEL_I_ACC": g.z_vel_i, "MPC_Z_VEL_D_ACC": g.z_vel_d,
-            "MPC_THR_MIN": g.thr_min, "MPC_THR_MAX": g.thr_max,
+            "MPC_XY_P": g.xy_p,
+            "MPC_Z_P": g.z_p,
+            "MPC_XY_VEL_P_ACC": g.xy_vel_p,
+            "MPC_XY_VEL_I_ACC": g.xy_vel_i,
+            "MPC_XY_VEL_D_ACC": g.xy_vel_d,
+            "MPC_Z_VEL_P_ACC": g.z_vel_p,
+            "MPC_Z_VEL_I_ACC": g.z_vel_i,
+            "MPC_Z_VEL_D_ACC": g.z_vel_d,
+            "MPC_THR_MIN": g.thr_min,
+            "MPC_THR_MAX": g.thr_max,
         }
         if name in simple:
             simple[name][i] = value
@@ -246,7 +267,10 @@ class Px4Vehicle(Vehicle):
         # Disarmed, any mode may be selected (UserModeIntention runs the check only when armed),
         # except those PX4 has no implementation of here.
         if reason is not None and (self.armed or reason == "Unsupported mode"):
-            self.text(MAV_SEVERITY_CRITICAL, f"Switching to {HUMAN_NAMES.get(MODE_NAMES.get(mode, ''), 'mode')} is currently not available")
+            self.text(
+                MAV_SEVERITY_CRITICAL,
+                f"Switching to {HUMAN_NAMES.get(MODE_NAMES.get(mode, ''), 'mode')} is currently not available",
+            )
             return MAV_RESULT_TEMPORARILY_REJECTED
         self.enter_mode(mode, now_s)
         return MAV_RESULT_ACCEPTED
@@ -281,8 +305,11 @@ class Px4Vehicle(Vehicle):
 
     # ---- MAVLink inputs -----------------------------------------------------------------
     def set_mode_legacy(self, base_mode: int, custom_mode: int) -> int:
-        return self.command(176, [float(base_mode), float((custom_mode >> 16) & 0xFF),
-                                  float((custom_mode >> 24) & 0xFF), 0, 0, 0, 0], None)
+        return self.command(
+            176,
+            [float(base_mode), float((custom_mode >> 16) & 0xFF), float((custom_mode >> 24) & 0xFF), 0, 0, 0, 0],
+            None,
+        )
 
     def command(self, command: int, p: list[float], frame: int | None) -> int:
         now = self.sim.t_s
@@ -339,8 +366,9 @@ class Px4Vehicle(Vehicle):
             self.do_arm(now)
             self.text(MAV_SEVERITY_INFO, "Armed by external command")
             self.battery_level = 0
-            self.enter_mode(self.main_sub, now, takeoff_z=self.takeoff_target_z
-                            if self.main_sub == (AUTO, AUTO_TAKEOFF) else None)
+            self.enter_mode(
+                self.main_sub, now, takeoff_z=self.takeoff_target_z if self.main_sub == (AUTO, AUTO_TAKEOFF) else None
+            )
             return MAV_RESULT_ACCEPTED
         if not self.armed:
             return MAV_RESULT_ACCEPTED
@@ -429,9 +457,7 @@ class Px4Vehicle(Vehicle):
 
     def tick(self, now_s: float) -> None:
         super().tick(now_s)
-        if self.behaviour == Behaviour.LAND or (
-            self.behaviour == Behaviour.RTL and self.rtl_phase == RtlPhase.LAND
-        ):
+        if self.behaviour == Behaviour.LAND or (self.behaviour == Behaviour.RTL and self.rtl_phase == RtlPhase.LAND):
             self.sim.sp.vel[self.i, 2] = self.land_speed_mps()
         if self.behaviour == Behaviour.MANUAL:
             self._manual_tick(now_s)
@@ -475,7 +501,11 @@ class Px4Vehicle(Vehicle):
             ve = (fwd * math.sin(yaw) + right * math.cos(yaw)) * speed
             climb = (z - 500.0) / 500.0
             vd = -climb * (self.params["MPC_Z_VEL_MAX_UP"] if climb > 0 else self.params["MPC_Z_VEL_MAX_DN"])
-            self.sim.sp.set(self.i, vel=np.array([vn, ve, vd]), yawrate=r / 1000.0 * math.radians(self.params["MC_YAWRATE_MAX"]) * 0.5)
+            self.sim.sp.set(
+                self.i,
+                vel=np.array([vn, ve, vd]),
+                yawrate=r / 1000.0 * math.radians(self.params["MC_YAWRATE_MAX"]) * 0.5,
+            )
             if self.armed and climb > 0.1:
                 self.sim.set_flying(self.i, True)
         elif self.armed and not self.landed:
@@ -543,13 +573,17 @@ class Px4Vehicle(Vehicle):
     def _battery(self, now_s: float) -> None:
         p = self.params
         soc = float(self.sim.soc()[self.i])
-        level = 3 if soc < p["BAT_EMERGEN_THR"] else 2 if soc < p["BAT_CRIT_THR"] else 1 if soc < p["BAT_LOW_THR"] else 0
+        level = (
+            3 if soc < p["BAT_EMERGEN_THR"] else 2 if soc < p["BAT_CRIT_THR"] else 1 if soc < p["BAT_LOW_THR"] else 0
+        )
         if level <= self.battery_level:
             return
         self.battery_level = level
-        texts = {1: (MAV_SEVERITY_WARNING, "Low battery level, return advised"),
-                 2: (MAV_SEVERITY_CRITICAL, "Critical battery level, land now"),
-                 3: (MAV_SEVERITY_EMERGENCY, "Emergency battery level, land immediately")}
+        texts = {
+            1: (MAV_SEVERITY_WARNING, "Low battery level, return advised"),
+            2: (MAV_SEVERITY_CRITICAL, "Critical battery level, land now"),
+            3: (MAV_SEVERITY_EMERGENCY, "Emergency battery level, land immediately"),
+        }
         self.text(*texts[level])
         act = int(p["COM_LOW_BAT_ACT"])
         if level == 2 and act == 2:

@@ -105,8 +105,10 @@ class Runner:
         airborne = int((~sim.landed).sum())
         mode_text = " ".join(f"{name}:{count}" for name, count in sorted(modes.items()))
         hits = len(sim.collisions.events)
-        return (f"t={sim.t_s:7.1f}s x{rtf:4.2f} | {sim.n} drones, {armed} armed, {airborne} airborne"
-                f" | {mode_text} | collisions {hits}")
+        return (
+            f"t={sim.t_s:7.1f}s x{rtf:4.2f} | {sim.n} drones, {armed} armed, {airborne} airborne"
+            f" | {mode_text} | collisions {hits}"
+        )
 
     def _print_status(self, now: float, last: tuple[float, float]) -> None:
         assert self.status is not None
@@ -148,7 +150,11 @@ def summary(sim: Simulation, fleet: Fleet, stats: RunStats) -> dict[str, Any]:
                 "mode": v.mode_name,
                 "armed": v.armed,
                 "landed": v.landed,
-                "pos_enu_m": [round(float(pos[v.i, 1]), 3), round(float(pos[v.i, 0]), 3), round(float(-pos[v.i, 2]), 3)],
+                "pos_enu_m": [
+                    round(float(pos[v.i, 1]), 3),
+                    round(float(pos[v.i, 0]), 3),
+                    round(float(-pos[v.i, 2]), 3),
+                ],
                 "battery_remaining": round(float(sim.soc()[v.i]), 4),
             }
             for v in sim.vehicles

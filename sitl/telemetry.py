@@ -130,23 +130,41 @@ def _heartbeat(mav: mavlink.MAVLink, s: Snapshot, v: Vehicle) -> mavlink.MAVLink
 def _sys_status(mav: mavlink.MAVLink, s: Snapshot, v: Vehicle) -> mavlink.MAVLink_message:
     i = v.i
     present, enabled, health = v.sensors()
-    return mav.sys_status_encode(present, enabled, health, 250, s.volt_mv[i], s.current_ca[i],
-                                 s.remaining_pct[i], 0, 0, 0, 0, 0, 0)
+    return mav.sys_status_encode(
+        present, enabled, health, 250, s.volt_mv[i], s.current_ca[i], s.remaining_pct[i], 0, 0, 0, 0, 0, 0
+    )
 
 
 def _gps_raw_int(mav: mavlink.MAVLink, s: Snapshot, v: Vehicle) -> mavlink.MAVLink_message:
     i = v.i
     vn, ve, _ = s.vel_cms[i]
     cog = round(math.degrees(math.atan2(ve, vn)) * 100) % 36000 if (vn or ve) else 65535
-    return mav.gps_raw_int_encode(s.time_usec, GPS_FIX_TYPE_3D, s.lat_e7[i], s.lon_e7[i], s.alt_mm[i],
-                                  80, 120, round(math.hypot(vn, ve)), cog, 14, s.alt_mm[i], 500, 800, 100, 0, 0)
+    return mav.gps_raw_int_encode(
+        s.time_usec,
+        GPS_FIX_TYPE_3D,
+        s.lat_e7[i],
+        s.lon_e7[i],
+        s.alt_mm[i],
+        80,
+        120,
+        round(math.hypot(vn, ve)),
+        cog,
+        14,
+        s.alt_mm[i],
+        500,
+        800,
+        100,
+        0,
+        0,
+    )
 
 
 def _global_position_int(mav: mavlink.MAVLink, s: Snapshot, v: Vehicle) -> mavlink.MAVLink_message:
     i = v.i
     vx, vy, vz = s.vel_cms[i]
-    return mav.global_position_int_encode(s.time_boot_ms, s.lat_e7[i], s.lon_e7[i], s.alt_mm[i],
-                                          s.rel_alt_mm[i], vx, vy, vz, s.hdg_cdeg[i])
+    return mav.global_position_int_encode(
+        s.time_boot_ms, s.lat_e7[i], s.lon_e7[i], s.alt_mm[i], s.rel_alt_mm[i], vx, vy, vz, s.hdg_cdeg[i]
+    )
 
 
 def _local_position_ned(mav: mavlink.MAVLink, s: Snapshot, v: Vehicle) -> mavlink.MAVLink_message:
@@ -169,8 +187,9 @@ def _attitude_quaternion(mav: mavlink.MAVLink, s: Snapshot, v: Vehicle) -> mavli
 
 def _vfr_hud(mav: mavlink.MAVLink, s: Snapshot, v: Vehicle) -> mavlink.MAVLink_message:
     i = v.i
-    return mav.vfr_hud_encode(s.groundspeed[i], s.groundspeed[i], s.heading_deg[i], s.throttle_pct[i],
-                              s.alt_m[i], s.climb[i])
+    return mav.vfr_hud_encode(
+        s.groundspeed[i], s.groundspeed[i], s.heading_deg[i], s.throttle_pct[i], s.alt_m[i], s.climb[i]
+    )
 
 
 def _extended_sys_state(mav: mavlink.MAVLink, s: Snapshot, v: Vehicle) -> mavlink.MAVLink_message:
@@ -179,8 +198,19 @@ def _extended_sys_state(mav: mavlink.MAVLink, s: Snapshot, v: Vehicle) -> mavlin
 
 def _home_position(mav: mavlink.MAVLink, s: Snapshot, v: Vehicle) -> mavlink.MAVLink_message:
     lat, lon, alt = v.sim.home_geo[v.i]
-    return mav.home_position_encode(round(lat * 1e7), round(lon * 1e7), round(alt * 1000), 0.0, 0.0, 0.0,
-                                    [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, s.time_usec)
+    return mav.home_position_encode(
+        round(lat * 1e7),
+        round(lon * 1e7),
+        round(alt * 1000),
+        0.0,
+        0.0,
+        0.0,
+        [1.0, 0.0, 0.0, 0.0],
+        0.0,
+        0.0,
+        0.0,
+        s.time_usec,
+    )
 
 
 def _gps_global_origin(mav: mavlink.MAVLink, s: Snapshot, v: Vehicle) -> mavlink.MAVLink_message:
@@ -197,8 +227,9 @@ def _battery_status(mav: mavlink.MAVLink, s: Snapshot, v: Vehicle) -> mavlink.MA
         charge = 3
     elif s.remaining_pct[i] < 15:
         charge = 2
-    return mav.battery_status_encode(0, 1, 3, 32767, volts, s.current_ca[i], s.consumed_mah[i], -1,
-                                     s.remaining_pct[i], 0, charge)
+    return mav.battery_status_encode(
+        0, 1, 3, 32767, volts, s.current_ca[i], s.consumed_mah[i], -1, s.remaining_pct[i], 0, charge
+    )
 
 
 def _altitude(mav: mavlink.MAVLink, s: Snapshot, v: Vehicle) -> mavlink.MAVLink_message:

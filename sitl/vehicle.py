@@ -125,8 +125,12 @@ class RejectedTarget(Exception):
 
 
 def decode_typemask(
-    type_mask: int, xyz: tuple[float, float, float], vxyz: tuple[float, float, float],
-    axyz: tuple[float, float, float], yaw: float, yaw_rate: float,
+    type_mask: int,
+    xyz: tuple[float, float, float],
+    vxyz: tuple[float, float, float],
+    axyz: tuple[float, float, float],
+    yaw: float,
+    yaw_rate: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
     """Apply POSITION_TARGET_TYPEMASK: ignored components become NaN."""
     if type_mask & TM_FORCE:
@@ -311,9 +315,14 @@ class Vehicle:
 
     def apply_target(self, target: Target) -> None:
         t = target
-        self.sim.sp.set(self.i, pos=t.pos, vel=t.vel, acc=t.acc,
-                        yaw=None if math.isnan(t.yaw) else t.yaw,
-                        yawrate=None if math.isnan(t.yawrate) else t.yawrate)
+        self.sim.sp.set(
+            self.i,
+            pos=t.pos,
+            vel=t.vel,
+            acc=t.acc,
+            yaw=None if math.isnan(t.yaw) else t.yaw,
+            yawrate=None if math.isnan(t.yawrate) else t.yawrate,
+        )
 
     def note_target(self, now_s: float, min_rate_hz: float) -> None:
         """Track how long setpoints have streamed without a gap longer than 1/min_rate_hz."""
@@ -416,9 +425,7 @@ class Vehicle:
             return MAV_LANDED_STATE_ON_GROUND
         if self.behaviour == Behaviour.TAKEOFF:
             return MAV_LANDED_STATE_TAKEOFF
-        if self.behaviour == Behaviour.LAND or (
-            self.behaviour == Behaviour.RTL and self.rtl_phase == RtlPhase.LAND
-        ):
+        if self.behaviour == Behaviour.LAND or (self.behaviour == Behaviour.RTL and self.rtl_phase == RtlPhase.LAND):
             return MAV_LANDED_STATE_LANDING
         return MAV_LANDED_STATE_IN_AIR
 

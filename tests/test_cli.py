@@ -80,8 +80,7 @@ BAD = [
 def test_bad_values_give_one_line_and_exit_2(args, expected, bad_files, tmp_path):
     files = {**{k: str(v) for k, v in bad_files.items()}, "missing": str(tmp_path / "nope.yaml")}
     argv = [a.format(**files) for a in args]
-    out = _run("-m", "sitl", "--quiet", "--duration", "0.1", "--gcs-local-base", "0", "--api-local-base", "0",
-               *argv)
+    out = _run("-m", "sitl", "--quiet", "--duration", "0.1", "--gcs-local-base", "0", "--api-local-base", "0", *argv)
     assert out.returncode == 2, out.stderr
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1, out.stderr
@@ -91,9 +90,28 @@ def test_bad_values_give_one_line_and_exit_2(args, expected, bad_files, tmp_path
 
 def test_lockstep_run_writes_summary_atomically(tmp_path: Path):
     summary = tmp_path / "out" / "summary.json"
-    out = _run("-m", "sitl", "--drones", "3", "--autopilot", "px4,ardupilot", "--lockstep", "--duration", "5",
-               "--quiet", "--gcs-local-base", "0", "--api-local-base", "0", "--gcs-port", "9",
-               "--api-base-port", "10", "--summary", str(summary))
+    out = _run(
+        "-m",
+        "sitl",
+        "--drones",
+        "3",
+        "--autopilot",
+        "px4,ardupilot",
+        "--lockstep",
+        "--duration",
+        "5",
+        "--quiet",
+        "--gcs-local-base",
+        "0",
+        "--api-local-base",
+        "0",
+        "--gcs-port",
+        "9",
+        "--api-base-port",
+        "10",
+        "--summary",
+        str(summary),
+    )
     assert out.returncode == 0, out.stderr
     data = json.loads(summary.read_text())
     assert data["drones"] == 3 and data["sim_time_s"] == pytest.approx(5.0, abs=0.03)

@@ -1,5 +1,6 @@
 """Physics and controller cores, stepped in lockstep: numbers a real quadrotor must meet."""
 
+import itertools
 from dataclasses import replace
 
 import numpy as np
@@ -39,9 +40,7 @@ def test_free_fall_at_g_without_drag():
 
 def test_free_fall_with_linear_drag_matches_analytic():
     af = load_airframe()
-    state = replace(
-        initial_state(np.array([[0.0, 0.0, -500.0]]), np.zeros(1), af), on_ground=np.array([False])
-    )
+    state = replace(initial_state(np.array([[0.0, 0.0, -500.0]]), np.zeros(1), af), on_ground=np.array([False]))
     for _ in range(3 * PHYSICS_HZ):
         state, _ = step(state, np.zeros((1, 4)), af, DT)
     c, m = af.linear_drag_nspm, af.mass_kg
@@ -54,7 +53,7 @@ def test_position_step_settles_within_5s_with_small_overshoot(axis, target):
     start = np.array([0.0, 0.0, -10.0])
     loop = ClosedLoop([start])
     goal = start.copy()
-    goal[axis] = target if axis < 2 else target
+    goal[axis] = target
     loop.sp.pos[0] = goal
     log = loop.run(8.0)
     trace = log["pos"][:, 0, axis]
@@ -121,7 +120,7 @@ def test_battery_drains_monotonically_and_sags_under_load():
         loop.run(1.0)
         soc.append(float(state_of_charge(loop.state.battery_used_mah, loop.airframe)[0]))
         volts.append(float(loop.state.battery_voltage_v[0]))
-    assert all(b < a for a, b in zip(soc, soc[1:], strict=False))
+    assert all(b < a for a, b in itertools.pairwise(soc))
     # Hover current of a 1 kg quad is several amps, not milliamps or hundreds.
     assert 4.0 < loop.state.battery_current_a[0] < 20.0
     af = loop.airframe

@@ -24,9 +24,7 @@ def test_euler_matrix_and_product_match_scipy(r1, p1, y1, r2, p2, y2):
     np.testing.assert_allclose(quat.body_z(a)[0], ref_a.as_matrix()[:, 2], atol=1e-12)
     np.testing.assert_allclose(quat.world_z_in_body(a)[0], ref_a.as_matrix()[2, :], atol=1e-12)
     product = quat.multiply(a, b)
-    np.testing.assert_allclose(
-        quat.to_matrix(product)[0], (_scipy(a[0]) * _scipy(b[0])).as_matrix(), atol=1e-12
-    )
+    np.testing.assert_allclose(quat.to_matrix(product)[0], (_scipy(a[0]) * _scipy(b[0])).as_matrix(), atol=1e-12)
     back = quat.from_matrix(quat.to_matrix(a))
     assert min(np.abs(back - a).max(), np.abs(back + a).max()) < 1e-9
     roll, pitch, yaw = quat.to_euler(a)

@@ -36,8 +36,7 @@ def test_parse_world_builds_gate_frames():
         ({"obstacles": [{"type": "box", "center": [0, 0, 0], "size": [1, -1, 1]}]}, "obstacles[0].size"),
         ({"obstacles": [{"type": "sphere", "center": [0, 0, 0], "radius": "big"}]}, "obstacles[0].radius"),
         ({"obstacles": [{"type": "gate", "center": [0, 0, 0], "width": 1}]}, "obstacles[0].height"),
-        ({"obstacles": [{"type": "box", "center": [0, 0, 0], "size": [1, 1, 1], "colour": 1}]},
-         "obstacles[0].colour"),
+        ({"obstacles": [{"type": "box", "center": [0, 0, 0], "size": [1, 1, 1], "colour": 1}]}, "obstacles[0].colour"),
     ],
 )
 def test_malformed_worlds_name_file_and_key(data, expected):

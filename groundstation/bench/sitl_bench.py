@@ -150,20 +150,41 @@ def run(sizes: tuple[int, ...], seconds: float, repeat: int) -> tuple[str, dict[
     results = [bench_size(n, seconds, repeat) for n in sizes]
     flight = bench_lockstep_flight(repeat)
     rows = [
-        [str(r.n), r.rtf.text(), f"{r.messages_per_s:,.0f}", f"{r.datagrams_per_s:,.0f}",
-         r.physics_step_us.text(".0f"), r.control_step_us.text(".0f"),
-         f"{1e6 / (250 * r.physics_step_us.median):.0f}"]
+        [
+            str(r.n),
+            r.rtf.text(),
+            f"{r.messages_per_s:,.0f}",
+            f"{r.datagrams_per_s:,.0f}",
+            r.physics_step_us.text(".0f"),
+            r.control_step_us.text(".0f"),
+            f"{1e6 / (250 * r.physics_step_us.median):.0f}",
+        ]
         for r in results
     ]
     text = "SITL real-time factor, lockstep, full telemetry over loopback UDP (one core)\n"
-    text += table(["N", "RTF median [min-max]", "msgs/s", "datagrams/s", "physics us/step",
-                   "control us/step", "physics-only RTF"], rows)
+    text += table(
+        [
+            "N",
+            "RTF median [min-max]",
+            "msgs/s",
+            "datagrams/s",
+            "physics us/step",
+            "control us/step",
+            "physics-only RTF",
+        ],
+        rows,
+    )
     text += f"\n\n60 s simulated flight of 4 vehicles, lockstep: {flight.text()} s wall"
     data = {
         "sizes": [
-            {"n": r.n, "rtf": r.rtf.as_dict(), "messages_per_s": r.messages_per_s,
-             "datagrams_per_s": r.datagrams_per_s, "physics_step_us": r.physics_step_us.as_dict(),
-             "control_step_us": r.control_step_us.as_dict()}
+            {
+                "n": r.n,
+                "rtf": r.rtf.as_dict(),
+                "messages_per_s": r.messages_per_s,
+                "datagrams_per_s": r.datagrams_per_s,
+                "physics_step_us": r.physics_step_us.as_dict(),
+                "control_step_us": r.control_step_us.as_dict(),
+            }
             for r in results
         ],
         "lockstep_60s_4_vehicles_wall_s": flight.as_dict(),

@@ -47,8 +47,15 @@ class Gcs:
         names = tuple(self.autopilot.split(","))
         self.sim = Simulation(SimConfig(drones=self.drones, autopilots=names, spacing_m=self.spacing_m))
         # API links go to a closed port (nobody listens there in these tests).
-        self.fleet = Fleet(self.sim, Ports(gcs_port=port, api_base_port=port + 1000 if port < 60000 else port - 1000,
-                                           gcs_local_base=0, api_local_base=0))
+        self.fleet = Fleet(
+            self.sim,
+            Ports(
+                gcs_port=port,
+                api_base_port=port + 1000 if port < 60000 else port - 1000,
+                gcs_local_base=0,
+                api_local_base=0,
+            ),
+        )
         self.mav = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=self.compid)
         self.parser = mavlink.MAVLink(None)
         self.parser.robust_parsing = True
@@ -90,14 +97,24 @@ class Gcs:
         self.send(self.mav.heartbeat_encode(mav_type, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3), sysid)
 
     def messages(self, mtype: str, sysid: int | None = None, since: float = -1.0) -> list[mavlink.MAVLink_message]:
-        return [r.msg for r in self.inbox if r.msg.get_type() == mtype and r.t_s >= since
-                and (sysid is None or r.msg.get_srcSystem() == sysid)]
+        return [
+            r.msg
+            for r in self.inbox
+            if r.msg.get_type() == mtype and r.t_s >= since and (sysid is None or r.msg.get_srcSystem() == sysid)
+        ]
 
     def texts(self, sysid: int = 1, since: float = -1.0) -> list[str]:
         return [m.text for m in self.messages("STATUSTEXT", sysid, since)]
 
-    def command(self, command: int, *params: float, sysid: int = 1, confirmation: int = 0,
-                target_component: int = 1, wait_s: float = 0.1) -> list[mavlink.MAVLink_message]:
+    def command(
+        self,
+        command: int,
+        *params: float,
+        sysid: int = 1,
+        confirmation: int = 0,
+        target_component: int = 1,
+        wait_s: float = 0.1,
+    ) -> list[mavlink.MAVLink_message]:
         """Send COMMAND_LONG; returns the ACKs for it that arrived (normally exactly one)."""
         p = [*params] + [0.0] * (7 - len(params))
         t0 = self.sim.t_s
@@ -110,8 +127,19 @@ class Gcs:
         assert len(acks) == 1, f"expected one ACK for {command}, got {len(acks)}"
         return int(acks[0].result)
 
-    def command_int(self, command: int, frame: int, p1: float = 0, p2: float = 0, p3: float = 0,
-                    p4: float = 0, x: int = 0, y: int = 0, z: float = 0, sysid: int = 1) -> int:
+    def command_int(
+        self,
+        command: int,
+        frame: int,
+        p1: float = 0,
+        p2: float = 0,
+        p3: float = 0,
+        p4: float = 0,
+        x: int = 0,
+        y: int = 0,
+        z: float = 0,
+        sysid: int = 1,
+    ) -> int:
         t0 = self.sim.t_s
         self.send(self.mav.command_int_encode(sysid, 1, frame, command, 0, 0, p1, p2, p3, p4, x, y, z), sysid)
         self.step(0.1)
@@ -128,12 +156,24 @@ class Gcs:
             self.step()
         return self.sim.t_s - t0
 
-    def local_target(self, type_mask: int, pos=(0.0, 0.0, 0.0), vel=(0.0, 0.0, 0.0), acc=(0.0, 0.0, 0.0),
-                     yaw: float = 0.0, yaw_rate: float = 0.0, frame: int = mavlink.MAV_FRAME_LOCAL_NED,
-                     sysid: int = 1) -> None:
+    def local_target(
+        self,
+        type_mask: int,
+        pos=(0.0, 0.0, 0.0),
+        vel=(0.0, 0.0, 0.0),
+        acc=(0.0, 0.0, 0.0),
+        yaw: float = 0.0,
+        yaw_rate: float = 0.0,
+        frame: int = mavlink.MAV_FRAME_LOCAL_NED,
+        sysid: int = 1,
+    ) -> None:
         t_ms = round(self.sim.t_s * 1000)
-        self.send(self.mav.set_position_target_local_ned_encode(
-            t_ms, sysid, 1, frame, type_mask, *pos, *vel, *acc, yaw, yaw_rate), sysid)
+        self.send(
+            self.mav.set_position_target_local_ned_encode(
+                t_ms, sysid, 1, frame, type_mask, *pos, *vel, *acc, yaw, yaw_rate
+            ),
+            sysid,
+        )
 
     def stream_target(self, seconds: float, rate_hz: float, **kwargs) -> None:  # type: ignore[no-untyped-def]
         steps = max(1, round(seconds * rate_hz))

@@ -41,14 +41,31 @@ class SitlProcess:
 
 
 @contextlib.contextmanager
-def run_sitl(drones: int, autopilot: str = "px4", speed: float = 1.0, extra: list[str] | None = None,
-             summary: Path | None = None) -> Iterator[SitlProcess]:
+def run_sitl(
+    drones: int, autopilot: str = "px4", speed: float = 1.0, extra: list[str] | None = None, summary: Path | None = None
+) -> Iterator[SitlProcess]:
     base = free_port_block(drones + 1)
     gcs_port, api_base = base + drones, base
     cmd = [
-        sys.executable, "-m", "sitl", "--drones", str(drones), "--autopilot", autopilot,
-        "--speed", str(speed), "--gcs-port", str(gcs_port), "--api-base-port", str(api_base),
-        "--gcs-local-base", "0", "--api-local-base", "0", "--quiet", *(extra or []),
+        sys.executable,
+        "-m",
+        "sitl",
+        "--drones",
+        str(drones),
+        "--autopilot",
+        autopilot,
+        "--speed",
+        str(speed),
+        "--gcs-port",
+        str(gcs_port),
+        "--api-base-port",
+        str(api_base),
+        "--gcs-local-base",
+        "0",
+        "--api-local-base",
+        "0",
+        "--quiet",
+        *(extra or []),
     ]
     if summary is not None:
         cmd += ["--summary", str(summary), "--force"]

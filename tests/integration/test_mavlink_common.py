@@ -3,6 +3,7 @@ parameters, missions, time sync, frames, and bad input."""
 
 from __future__ import annotations
 
+import itertools
 import math
 import struct
 
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from .harness import NAN, Gcs
+from .harness import Gcs
 
 pytestmark = pytest.mark.integration
 
@@ -28,7 +29,7 @@ def test_vehicles_send_first_mavlink2_with_own_sysid_and_compid_1(any_flavour: G
     assert 3 <= len([m for m in hbs if m.get_srcSystem() == 1]) <= 4  # 2 s at 1 Hz on the GCS link
     # Sequence numbers of one link rise by one per message (no gaps on a clean link).
     seqs = [r.msg.get_seq() for r in g.inbox if r.msg.get_srcSystem() == 1]
-    assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:], strict=False))
+    assert all((b - a) % 256 == 1 for a, b in itertools.pairwise(seqs))
 
 
 def test_one_ack_per_command_including_retries_addressed_to_sender(any_flavour: Gcs):
@@ -60,8 +61,15 @@ def test_messages_for_another_system_are_ignored_and_counted(any_flavour: Gcs):
 def test_garbage_and_truncated_datagrams_are_counted_and_ignored(any_flavour: Gcs):
     g = any_flavour
     good = g.mav.command_long_encode(1, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0).pack(g.mav)
-    for junk in [b"", b"\x00" * 10, b"\xfd\xff" + b"\x00" * 3, good[:-3], bytes(range(256)) * 4,
-                 b"\xfe" + good[1:], good[:5] + b"\xff" + good[6:]]:
+    for junk in [
+        b"",
+        b"\x00" * 10,
+        b"\xfd\xff" + b"\x00" * 3,
+        good[:-3],
+        bytes(range(256)) * 4,
+        b"\xfe" + good[1:],
+        good[:5] + b"\xff" + good[6:],
+    ]:
         g.send_raw(junk)
     g.step(0.2)
     counters = g.fleet.links[0][0].counters
@@ -80,8 +88,11 @@ def test_autopilot_version_unique_uid_and_capabilities(any_flavour: Gcs):
     caps = versions[1].capabilities
     assert caps & mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     assert caps & mavlink.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-    encoding = (mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE if g.autopilot == "px4"
-                else mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST)
+    encoding = (
+        mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+        if g.autopilot == "px4"
+        else mavlink.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+    )
     assert caps & encoding
     # Legacy capability request and an unknown message id.
     assert g.result(520, 1) == 0
@@ -190,7 +201,7 @@ def test_time_boot_ms_is_the_monotonic_sim_clock(any_flavour: Gcs):
     g = any_flavour
     g.step(3.0)
     times = [m.time_boot_ms for m in g.messages("ATTITUDE", 1)]
-    assert all(b > a for a, b in zip(times, times[1:], strict=False))
+    assert all(b > a for a, b in itertools.pairwise(times))
     assert times[-1] == pytest.approx(g.sim.t_s * 1000, abs=25)
 
 
@@ -206,8 +217,9 @@ def test_each_vehicle_has_its_own_home_and_local_origin(any_flavour: Gcs):
     # The homes are the spawn spacing apart (3 m east), seen through geodesy.
     import pymap3d
 
-    n, e, d = pymap3d.geodetic2ned(glob[2].lat / 1e7, glob[2].lon / 1e7, glob[2].alt / 1e3,
-                                   glob[1].lat / 1e7, glob[1].lon / 1e7, glob[1].alt / 1e3)
+    n, e, _d = pymap3d.geodetic2ned(
+        glob[2].lat / 1e7, glob[2].lon / 1e7, glob[2].alt / 1e3, glob[1].lat / 1e7, glob[1].lon / 1e7, glob[1].alt / 1e3
+    )
     assert math.hypot(n, e) == pytest.approx(3.0, abs=0.05)
 
 
@@ -215,8 +227,12 @@ def test_sys_status_health_bits_and_battery(any_flavour: Gcs):
     g = any_flavour
     g.step(1.5)
     s = g.messages("SYS_STATUS", 1)[-1]
-    for bit in (mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO, mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
-                mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG, mavlink.MAV_SYS_STATUS_SENSOR_GPS):
+    for bit in (
+        mavlink.MAV_SYS_STATUS_SENSOR_3D_GYRO,
+        mavlink.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+        mavlink.MAV_SYS_STATUS_SENSOR_3D_MAG,
+        mavlink.MAV_SYS_STATUS_SENSOR_GPS,
+    ):
         assert s.onboard_control_sensors_present & bit and s.onboard_control_sensors_health & bit
     assert s.onboard_control_sensors_health & mavlink.MAV_SYS_STATUS_PREARM_CHECK
     assert not s.onboard_control_sensors_present & mavlink.MAV_SYS_STATUS_SENSOR_RC_RECEIVER
@@ -235,8 +251,16 @@ def test_every_typemask_combination_reaches_the_controller(mask_bits: int):
             if mask_bits >> k & 1:
                 mask |= group
         v = g.vehicle()
-        g.stream_target(1.5, 10.0, type_mask=mask, pos=(1.0, 2.0, -3.0), vel=(0.5, 0.0, 0.0),
-                        acc=(0.0, 0.2, 0.0), yaw=0.7, yaw_rate=0.1)
+        g.stream_target(
+            1.5,
+            10.0,
+            type_mask=mask,
+            pos=(1.0, 2.0, -3.0),
+            vel=(0.5, 0.0, 0.0),
+            acc=(0.0, 0.2, 0.0),
+            yaw=0.7,
+            yaw_rate=0.1,
+        )
         kinematic = (mask_bits & 0b111) != 0b111
         if not kinematic:
             assert v.target is None

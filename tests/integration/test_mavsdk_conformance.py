@@ -47,6 +47,7 @@ async def _ned(tel: TelemetryAsync) -> tuple[float, float, float]:
 
 async def _settled_at(tel: TelemetryAsync, target: tuple[float, float, float], timeout_s: float) -> float:
     """Wait until within tolerance and slow; return the final distance (MAVSDK telemetry)."""
+
     async def close() -> float | None:
         pv = await tel.position_velocity_ned()
         p, v = pv.position, pv.velocity

@@ -114,10 +114,12 @@ def test_rtl_climbs_returns_descends_and_lands(px4: Gcs):
     g.stream_target(12, 10, type_mask=POS_ONLY, pos=(15.0, 5.0, -3.0))
     assert g.result(20) == ACCEPTED
     max_alt = 0.0
+
     def home_and_down() -> bool:
         nonlocal max_alt
         max_alt = max(max_alt, g.altitude())
         return not v.armed
+
     g.until(home_and_down, 90)
     assert max_alt == pytest.approx(8.0, abs=0.5)
     assert np.hypot(*(v.pos[:2] - v.home[:2])) < 0.5
@@ -156,8 +158,7 @@ def test_body_ned_velocity_is_rotated_by_heading(px4: Gcs):
     g.stream_target(1.2, 10, type_mask=POS_ONLY & ~1024, pos=(0.0, 0.0, -3.0), yaw=yaw)
     assert g.result(176, 1, 6, 0) == ACCEPTED
     g.stream_target(4.0, 10, type_mask=POS_ONLY & ~1024, pos=(0.0, 0.0, -3.0), yaw=yaw)
-    g.stream_target(4.0, 20, type_mask=VEL_ONLY & ~1024, vel=(1.5, 0.0, 0.0), yaw=yaw,
-                    frame=mavlink.MAV_FRAME_BODY_NED)
+    g.stream_target(4.0, 20, type_mask=VEL_ONLY & ~1024, vel=(1.5, 0.0, 0.0), yaw=yaw, frame=mavlink.MAV_FRAME_BODY_NED)
     vel = g.vehicle().vel
     np.testing.assert_allclose(vel[:2], [0.0, 1.5], atol=0.1)  # body forward = east at heading 90
 
@@ -294,8 +295,10 @@ def test_command_int_reposition(px4: Gcs):
     import pymap3d
 
     tlat, tlon, _ = pymap3d.ned2geodetic(0.0, -8.0, 0.0, lat, lon, alt)
-    assert g.command_int(192, mavlink.MAV_FRAME_GLOBAL, -1, 1, 0, NAN, round(tlat * 1e7), round(tlon * 1e7),
-                         alt + 4.0) == ACCEPTED
+    assert (
+        g.command_int(192, mavlink.MAV_FRAME_GLOBAL, -1, 1, 0, NAN, round(tlat * 1e7), round(tlon * 1e7), alt + 4.0)
+        == ACCEPTED
+    )
     g.step(12.0)
     np.testing.assert_allclose(g.sim.world_to_local(0, g.vehicle().pos), [0.0, -8.0, -4.0], atol=0.2)
 
@@ -309,9 +312,26 @@ def test_global_int_target_relative_altitude(px4: Gcs):
     tlat, tlon, _ = pymap3d.ned2geodetic(4.0, 4.0, 0.0, lat, lon, alt)
 
     def send() -> None:
-        g.send(g.mav.set_position_target_global_int_encode(
-            0, 1, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, POS_ONLY, round(tlat * 1e7), round(tlon * 1e7),
-            5.0, 0, 0, 0, 0, 0, 0, 0, 0))
+        g.send(
+            g.mav.set_position_target_global_int_encode(
+                0,
+                1,
+                1,
+                mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                POS_ONLY,
+                round(tlat * 1e7),
+                round(tlon * 1e7),
+                5.0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+                0,
+            )
+        )
 
     for _ in range(12):
         send()

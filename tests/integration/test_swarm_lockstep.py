@@ -67,9 +67,11 @@ def test_sixty_seconds_of_four_vehicles_in_lockstep(capsys):
 def test_collisions_are_ground_truth_reported_by_statustext():
     g = Gcs(drones=2, autopilot="px4", spacing_m=6.0)
     g.sim.collisions = type(g.sim.collisions)(
-        parse_world({"obstacles": [{"type": "box", "name": "pillar", "center": [0, 6, 2], "size": [1, 1, 6]}]},
-                    "w.yaml"),
-        g.sim.airframe.collision_radius_m, g.sim.airframe.hard_landing_speed_mps,
+        parse_world(
+            {"obstacles": [{"type": "box", "name": "pillar", "center": [0, 6, 2], "size": [1, 1, 6]}]}, "w.yaml"
+        ),
+        g.sim.airframe.collision_radius_m,
+        g.sim.airframe.hard_landing_speed_mps,
     )
     try:
         for sysid in (1, 2):
