@@ -107,7 +107,6 @@ AP_PARAMS = [
     ParamDef("BATT_LOW_TIMER", I8, 10, 0, 120, "s", f"time below a threshold before the failsafe; {_BATT}"),
     ParamDef("BATT_FS_LOW_ACT", I8, 0, 0, 6, "enum", f"0 none, 1 Land, 2 RTL, 3 SmartRTL/RTL, 4 SmartRTL/Land, 5 Terminate; {_BATT}"),
     ParamDef("BATT_FS_CRT_ACT", I8, 0, 0, 6, "enum", f"as BATT_FS_LOW_ACT; {_BATT}"),
-    ParamDef("BATT_CAPACITY", I32, 4000, 0, 1000000, "mAh", "pack capacity (the simulated airframe's pack; ArduPilot default 3300)"),
     ParamDef("DISARM_DELAY", I8, 10, 0, 127, "s", f"auto-disarm when landed (0 off); {_SRC}"),
     ParamDef("ANGLE_MAX", I16, 3000, 1000, 8000, "cdeg", f"tilt limit; {_SRC}"),
     ParamDef("GUID_TIMEOUT", F32, 3.0, 0.1, 5.0, "s", "GUIDED velocity/accel target timeout; ArduCopter/mode_guided.cpp"),
@@ -145,6 +144,8 @@ class ArduCopterVehicle(Vehicle):
         if name == "ANGLE_MAX":
             self.sim.gains.tilt_max_rad[self.i] = math.radians(value / 100.0)
             self.sim.gains.refresh()
+        elif name == "WPNAV_ACCEL":
+            self.sim.gains.acc_xy_max[self.i] = value / 100.0
         elif name.startswith(("WPNAV_", "PILOT_SPEED", "RTL_SPEED")):
             self.apply_mode_limits()
 

@@ -48,6 +48,7 @@ class ControlGains:
     z_vel_max_up: np.ndarray = field(init=False)
     z_vel_max_dn: np.ndarray = field(init=False)
     tilt_max_rad: np.ndarray = field(init=False)
+    acc_xy_max: np.ndarray = field(init=False)  # m/s^2, horizontal acceleration limit (inf: tilt only)
     thr_min: np.ndarray = field(init=False)
     thr_max: np.ndarray = field(init=False)
     att_p: np.ndarray = field(init=False)  # (N, 3) roll, pitch, yaw
@@ -70,6 +71,7 @@ class ControlGains:
         self.z_vel_max_up = _full(n, 3.0)
         self.z_vel_max_dn = _full(n, 1.5)
         self.tilt_max_rad = _full(n, np.radians(45.0))
+        self.acc_xy_max = _full(n, np.inf)
         self.thr_min = _full(n, 0.12)
         self.thr_max = _full(n, 1.0)
         self.att_p = np.tile([6.5, 6.5, 2.8], (n, 1))
@@ -239,6 +241,11 @@ class CascadeController:
         acc_sp = g.kpv3 * vel_err + self.vel_int - g.kdv3 * state.accel_ned_mps2
         acc_sp = np.where(vel_valid, acc_sp, 0.0)
         acc_sp += np.where(np.isfinite(sp.acc), sp.acc, 0.0)
+        acc_wanted_xy = acc_sp[:, :2].copy()
+        acc_xy = quat.norm(acc_wanted_xy)
+        clipped = acc_xy > g.acc_xy_max
+        if clipped.any():
+            acc_sp[clipped, :2] *= (g.acc_xy_max[clipped] / acc_xy[clipped])[:, None]
 
         # PX4 PositionControl::_accelerationControl: tilt from horizontal acceleration with
         # gravity, collective from the vertical through the hover thrust.
@@ -255,9 +262,10 @@ class CascadeController:
 
         # Integrators with PX4-style anti-windup: horizontally, remove the part of the error
         # the tilt limit could not produce (gain 2/Kp); vertically, stop on thrust saturation.
-        if tilted.any():
+        limited = tilted | clipped
+        if limited.any():
             acc_xy_lim = -body_z[:, :2] / body_z[:, 2:3] * GRAVITY_MPS2
-            excess = np.where(tilted[:, None], acc_sp[:, :2] - acc_xy_lim, 0.0)
+            excess = np.where(limited[:, None], acc_wanted_xy - acc_xy_lim, 0.0)
             vel_err[:, :2] -= 2.0 / g.kpv3[:, :2] * excess
         vel_err[:, 2] = np.where(saturated_up & (vel_err[:, 2] < 0), 0.0, vel_err[:, 2])
         integrate = vel_valid & active[:, None]

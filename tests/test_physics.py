@@ -150,3 +150,48 @@ def test_landed_state_right_on_the_ground():
         assert state.pos_ned_m[0, 2] <= 0.0
     assert touchdowns == 1
     assert state.on_ground[0]
+
+
+def test_mixer_keeps_motors_in_range_and_gives_up_yaw_first():
+    loop = ClosedLoop([[0, 0, -10]])
+    af = loop.airframe
+    ctrl = loop.ctrl
+    t_avail = np.array([af.motor_max_thrust_n])
+    collective = np.array([af.weight_n])
+    huge_roll_and_yaw = np.array([[5.0, 0.0, 2.0]])  # N*m, far beyond what the motors can give
+    cmd, saturated = ctrl._mix(collective, huge_roll_and_yaw, t_avail)
+    assert saturated[0]
+    assert cmd.min() >= af.motor_idle_frac - 1e-12 and cmd.max() <= 1.0
+    wrench = (cmd * af.motor_max_thrust_n) @ af.allocation_matrix().T
+    assert wrench[0, 1] > 0.5  # roll kept, in the right direction
+    assert abs(wrench[0, 3]) < 0.05 * abs(wrench[0, 1])  # yaw given up
+    # Within the motors' range the allocation is exact.
+    cmd, saturated = ctrl._mix(collective, np.array([[0.2, -0.1, 0.02]]), t_avail)
+    wrench = (cmd * af.motor_max_thrust_n) @ af.allocation_matrix().T
+    assert not saturated[0]
+    np.testing.assert_allclose(wrench[0], [af.weight_n, 0.2, -0.1, 0.02], atol=1e-9)
+
+
+def test_gusts_are_seeded_and_rejected():
+    from sitl.wind import Wind
+
+    def fly(seed: int) -> np.ndarray:
+        loop = ClosedLoop([[0, 0, -10]])
+        wind = Wind((2.0, 0.0, 0.0), 1.5, seed)
+        trace = []
+        for _ in range(50 * 20):
+            gust = wind.sample(0.02)
+            for _ in range(5):
+                if loop.k % 5 == 0:
+                    loop.ctrl.update_position(loop.state, loop.sp, 0.02, loop.active)
+                cmd = loop.ctrl.update_attitude_rates(loop.state, loop.dt, loop.active, loop.armed)
+                loop.state, _ = step(loop.state, cmd, loop.airframe, loop.dt, gust)
+                loop.k += 1
+            trace.append(loop.state.pos_ned_m[0].copy())
+        return np.array(trace)
+
+    a, b, c = fly(1), fly(1), fly(2)
+    np.testing.assert_array_equal(a, b)  # same seed, same flight
+    assert np.abs(a - c).max() > 0.01  # another seed, other gusts
+    drift = np.linalg.norm(a[250:] - [0, 0, -10], axis=1)
+    assert 0.02 < drift.max() < 1.5  # pushed about, held near the point

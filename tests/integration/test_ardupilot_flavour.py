@@ -207,3 +207,30 @@ def test_brake_stops_and_holds(ap: Gcs):
     g.step(4.0)
     assert np.hypot(*g.vehicle().vel[:2]) < 0.1
     assert g.messages("HEARTBEAT", 1)[-1].custom_mode == BRAKE
+
+
+def test_wpnav_accel_limits_horizontal_acceleration(ap: Gcs):
+    g = ap
+    g.vehicle().params.set("WPNAV_ACCEL", 100.0)  # 1 m/s^2
+    g.takeoff_ap(4.0)
+    g.local_target(type_mask=POS_ONLY, pos=(30.0, 0.0, -4.0))
+    speeds = []
+    for _ in range(20):
+        g.step(0.1)
+        speeds.append(float(np.hypot(*g.vehicle().vel[:2])))
+    accel = np.diff(speeds) / 0.1
+    assert accel.max() < 1.1  # the limit is 1 m/s^2
+    # Commanded 1 m/s^2 against linear drag c/m = 0.4 1/s: v(2 s) = 2.5 (1 - exp(-0.8)) = 1.38 m/s.
+    assert speeds[-1] == pytest.approx(1.38, abs=0.15)
+
+
+def test_fence_breach_returns(ap: Gcs):
+    g = ap
+    v = g.vehicle()
+    v.params.set("FENCE_ENABLE", 1)
+    v.params.set("FENCE_RADIUS", 30.0)
+    g.takeoff_ap(4.0)
+    g.local_target(type_mask=POS_ONLY, pos=(60.0, 0.0, -4.0))
+    g.until(lambda: g.mode() == "RTL", 30)
+    assert any("Fence Breached" in t for t in g.texts())
+    assert float(np.hypot(*(v.pos[:2] - v.home[:2]))) == pytest.approx(30.0, abs=3.0)
