@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from sitl.errors import ConfigError
+from sitl.yamlfile import parse_yaml, read_yaml
 
 GRAVITY_MPS2 = 9.80665
 AIR_DENSITY_KGPM3 = 1.225
@@ -187,15 +187,5 @@ def load_airframe(path: str | Path | None = None) -> Airframe:
     """Load an airframe file; None loads the bundled default ``quad_x_1kg``."""
     if path is None:
         text = resources.files("sitl").joinpath("airframes/quad_x_1kg.yaml").read_text()
-        name = "quad_x_1kg.yaml"
-    else:
-        name = str(path)
-        try:
-            text = Path(path).read_text()
-        except OSError as exc:
-            raise ConfigError(f"{name}: cannot read airframe file ({exc.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{name}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    return parse_airframe(data, name)
+        return parse_airframe(parse_yaml(text, "quad_x_1kg.yaml"), "quad_x_1kg.yaml")
+    return parse_airframe(read_yaml(path, "airframe file"), str(path))

@@ -266,15 +266,13 @@ class Fleet:
         link.reply(link.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0, mission_type), addr)
 
     def _reject(self, v: Vehicle, text: str) -> None:
-        reject = getattr(v, "reject_target", None)
-        if reject is not None:
-            reject()
+        v.reject_target()
         v.text(MAV_SEVERITY_CRITICAL, text)
         self._drain_outbox(v)
 
     def _on_target_local(self, v: Vehicle, link: UdpLink, msg: mavlink.MAVLink_message, addr: Address) -> None:
         try:
-            v.check_local_frame(msg.coordinate_frame)  # type: ignore[attr-defined]
+            v.check_local_frame(msg.coordinate_frame)
             pos, vel, acc, yaw, yawrate = decode_typemask(
                 msg.type_mask,
                 (msg.x, msg.y, msg.z),

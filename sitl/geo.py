@@ -1,8 +1,8 @@
 """Geodesy for the simulator, through pymap3d.
 
-The physics runs in one flat NED frame tangent at the simulation origin. Geodetic positions
-come from that frame; each vehicle's LOCAL_NED frame is the tangent frame at its own home,
-computed through geodetic coordinates exactly as a real autopilot's EKF origin would be.
+The physics runs in one flat NED frame tangent at the simulation origin; geodetic positions
+come from that frame. Each vehicle's LOCAL_NED frame is the tangent frame at its own home
+(see :mod:`sitl.frames`), as a real autopilot's EKF origin would be.
 Altitudes are treated as AMSL (the geoid is taken to coincide with the ellipsoid here).
 """
 
@@ -32,14 +32,3 @@ def world_to_geodetic(ned: np.ndarray, origin: Origin) -> tuple[np.ndarray, np.n
 def geodetic_to_world(lat: np.ndarray, lon: np.ndarray, alt: np.ndarray, origin: Origin) -> np.ndarray:
     n, e, d = pymap3d.geodetic2ned(lat, lon, alt, origin.lat_deg, origin.lon_deg, origin.alt_m)
     return np.column_stack([np.atleast_1d(n), np.atleast_1d(e), np.atleast_1d(d)])
-
-
-def geodetic_to_local(lat: np.ndarray, lon: np.ndarray, alt: np.ndarray, home: np.ndarray) -> np.ndarray:
-    """NED about each row of ``home`` (N, 3: lat deg, lon deg, alt m)."""
-    n, e, d = pymap3d.geodetic2ned(lat, lon, alt, home[:, 0], home[:, 1], home[:, 2])
-    return np.column_stack([np.atleast_1d(n), np.atleast_1d(e), np.atleast_1d(d)])
-
-
-def local_to_geodetic(local: np.ndarray, home: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    lat, lon, alt = pymap3d.ned2geodetic(local[:, 0], local[:, 1], local[:, 2], home[:, 0], home[:, 1], home[:, 2])
-    return np.atleast_1d(lat), np.atleast_1d(lon), np.atleast_1d(alt)

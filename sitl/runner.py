@@ -11,7 +11,6 @@ from __future__ import annotations
 import json
 import os
 import selectors
-import sys
 import tempfile
 import time
 from collections import Counter
@@ -184,7 +183,3 @@ def _json_default(obj: object) -> object:
     if isinstance(obj, np.generic):
         return obj.item()
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
-
-
-def stderr() -> TextIO:
-    return sys.stderr

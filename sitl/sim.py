@@ -11,7 +11,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -154,11 +154,6 @@ class Simulation:
     def run(self, seconds: float) -> None:
         for _ in range(round(seconds / FRAME_S)):
             self.step_frame()
-
-    def reset_battery(self, i: int) -> None:
-        used = self.state.battery_used_mah.copy()
-        used[i] = 0.0
-        self.state = replace(self.state, battery_used_mah=used)
 
 
 def autopilot_names(value: str, n: int) -> Sequence[str]:

@@ -220,6 +220,13 @@ class Vehicle:
     def position_target(self, target: Target, now_s: float) -> None:
         raise NotImplementedError
 
+    def check_local_frame(self, frame: int) -> None:
+        """Raise RejectedTarget for a SET_POSITION_TARGET_LOCAL_NED frame this flavour refuses."""
+        raise NotImplementedError
+
+    def reject_target(self) -> None:
+        """What the flavour does on a refused setpoint (PX4: drop it; ArduPilot: stop and hold)."""
+
     # ---- shared helpers -----------------------------------------------------------------
     def text(self, severity: int, message: str) -> None:
         self.outbox.append((severity, message[:50]))

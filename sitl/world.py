@@ -16,10 +16,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from scipy.spatial import cKDTree
 
 from sitl.errors import ConfigError
+from sitl.yamlfile import read_yaml
 
 
 @dataclass(frozen=True)
@@ -159,16 +159,7 @@ def parse_world(data: Any, path: str) -> World:
 
 
 def load_world(path: str | Path) -> World:
-    name = str(path)
-    try:
-        text = Path(path).read_text()
-    except OSError as exc:
-        raise ConfigError(f"{name}: cannot read world file ({exc.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"{name}: not valid YAML ({str(exc).splitlines()[0]})") from None
-    return parse_world(data, name)
+    return parse_world(read_yaml(path, "world file"), str(path))
 
 
 @dataclass(frozen=True)
