@@ -80,6 +80,13 @@ def _param(text: str) -> tuple[str, float]:
     return name.strip().upper(), number
 
 
+def signing_key(passphrase: str) -> bytes:
+    """The 32-byte MAVLink 2 signing key of a passphrase: SHA-256 of it, as MAVProxy derives it."""
+    import hashlib
+
+    return hashlib.sha256(passphrase.encode("ascii")).digest()
+
+
 def build_parser(prog: str = "gs sitl") -> argparse.ArgumentParser:
     p = OneLineParser(
         prog=prog,
@@ -129,6 +136,17 @@ def build_parser(prog: str = "gs sitl") -> argparse.ArgumentParser:
         metavar="NAME=VALUE",
         help="set an autopilot parameter on every vehicle that has it (repeatable)",
     )
+    p.add_argument(
+        "--sysid-start",
+        type=_positive_int(254),
+        default=1,
+        help="system id of the first vehicle (default 1), like PX4's instance numbering",
+    )
+    p.add_argument(
+        "--signing-key",
+        metavar="PASSPHRASE",
+        help="MAVLink 2 signing: sign all messages, accept only messages signed with this key",
+    )
     p.add_argument("--summary", type=Path, help="write a JSON ground-truth summary here on exit")
     p.add_argument("--force", action="store_true", help="overwrite an existing --summary file")
     p.add_argument("--quiet", action="store_true", help="no status line")
@@ -142,6 +160,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "gs sitl") -> int:
         parser.error(f"argument --gusts: expected a non-negative number, got {args.gusts}")
     if args.summary is not None and args.summary.exists() and not args.force:
         parser.error(f"argument --summary: {args.summary} exists (use --force to overwrite)")
+    if args.signing_key is not None and (not args.signing_key or not args.signing_key.isascii()):
+        parser.error("argument --signing-key: expected a non-empty ASCII passphrase")
     for port_arg in ("gcs_port", "api_base_port"):
         if getattr(args, port_arg) == 0:
             parser.error(f"argument --{port_arg.replace('_', '-')}: expected a port in 1..65535")
@@ -179,6 +199,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "gs sitl") -> int:
         wind_mean_ned_mps=args.wind,
         gust_std_mps=args.gusts,
         seed=args.seed,
+        first_sysid=args.sysid_start,
     )
     sim = Simulation(config)
     for name, value in args.param:
@@ -195,6 +216,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "gs sitl") -> int:
         api_base_port=args.api_base_port,
         gcs_local_base=args.gcs_local_base,
         api_local_base=args.api_local_base,
+        signing_key=signing_key(args.signing_key) if args.signing_key else None,
     )
     try:
         fleet = Fleet(sim, ports)

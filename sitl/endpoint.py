@@ -68,6 +68,7 @@ class Ports:
     gcs_local_base: int = 18570  # 0: ephemeral
     api_local_base: int = 14580  # 0: ephemeral
     bind_host: str = "127.0.0.1"
+    signing_key: bytes | None = None  # MAVLink 2 signing: sign everything, accept only signed
 
 
 class Fleet:
@@ -85,12 +86,16 @@ class Fleet:
                     sysid,
                     (ports.bind_host, ports.gcs_local_base + i if ports.gcs_local_base else 0),
                     (ports.host, ports.gcs_port),
+                    signing_key=ports.signing_key,
+                    link_id=0,
                 )
                 api = UdpLink(
                     "api",
                     sysid,
                     (ports.bind_host, ports.api_local_base + i if ports.api_local_base else 0),
                     (ports.host, ports.api_base_port + i),
+                    signing_key=ports.signing_key,
+                    link_id=1,
                 )
                 self.links.append((gcs, api))
         except OSError:
@@ -270,7 +275,14 @@ class Fleet:
         v.text(MAV_SEVERITY_CRITICAL, text)
         self._drain_outbox(v)
 
+    def _count_setpoint(self, v: Vehicle) -> None:
+        v.setpoints_received += 1
+        if v.first_setpoint_s is None:
+            v.first_setpoint_s = self.sim.t_s
+        v.last_setpoint_s = self.sim.t_s
+
     def _on_target_local(self, v: Vehicle, link: UdpLink, msg: mavlink.MAVLink_message, addr: Address) -> None:
+        self._count_setpoint(v)
         try:
             v.check_local_frame(msg.coordinate_frame)
             pos, vel, acc, yaw, yawrate = decode_typemask(
@@ -318,6 +330,7 @@ class Fleet:
         return Target(pos, vel, acc, yaw, yawrate, sim.t_s)
 
     def _on_target_global(self, v: Vehicle, link: UdpLink, msg: mavlink.MAVLink_message, addr: Address) -> None:
+        self._count_setpoint(v)
         frame = msg.coordinate_frame
         allowed: tuple[int, ...] = (MAV_FRAME_GLOBAL_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
         if v.AUTOPILOT == 3:

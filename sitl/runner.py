@@ -155,6 +155,8 @@ def summary(sim: Simulation, fleet: Fleet, stats: RunStats) -> dict[str, Any]:
                     round(float(-pos[v.i, 2]), 3),
                 ],
                 "battery_remaining": round(float(sim.soc()[v.i]), 4),
+                "setpoints_received": v.setpoints_received,
+                "setpoint_rate_hz": _rate(v.setpoints_received, v.first_setpoint_s, v.last_setpoint_s),
             }
             for v in sim.vehicles
         ],
@@ -163,6 +165,12 @@ def summary(sim: Simulation, fleet: Fleet, stats: RunStats) -> dict[str, Any]:
         "frames": stats.frames,
         "overruns": stats.overruns,
     }
+
+
+def _rate(count: int, first: float | None, last: float | None) -> float:
+    if count < 2 or first is None or last is None or last <= first:
+        return 0.0
+    return round((count - 1) / (last - first), 2)
 
 
 def write_json_atomic(path: Path, data: dict[str, Any]) -> None:

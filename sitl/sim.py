@@ -42,6 +42,7 @@ class SimConfig:
     wind_mean_ned_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gust_std_mps: float = 0.0
     seed: int = 0
+    first_sysid: int = 1  # vehicle i has sysid first_sysid + i, like PX4's instance numbering
 
     def autopilot_of(self, i: int) -> str:
         return self.autopilots[i % len(self.autopilots)]

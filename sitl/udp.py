@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import socket
+import time
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -22,12 +23,25 @@ MAX_DATAGRAM_BYTES = 1472  # Ethernet MTU minus IP and UDP headers
 PEER_TIMEOUT_S = 10.0
 
 
+SIGNING_EPOCH_S = 1420070400  # 2015-01-01T00:00:00Z; MAVLink 2 signing timestamps count 10 us from here
+
+
+def signing_timestamp() -> int:
+    return int((time.time() - SIGNING_EPOCH_S) * 100_000)
+
+
+def _refuse_unsigned(mav: mavlink.MAVLink, msg_id: int) -> bool:
+    return False
+
+
 @dataclass
 class LinkCounters:
     rx_datagrams: int = 0
     rx_messages: int = 0
     rx_bad: int = 0
     rx_foreign: int = 0  # addressed to another system
+    rx_bad_signature: int = 0  # signed with another key, or replayed (old timestamp)
+    rx_unsigned: int = 0  # unsigned while signing is required
     tx_messages: int = 0
     tx_datagrams: int = 0
     tx_errors: int = 0
@@ -42,6 +56,8 @@ class UdpLink:
     bind: Address
     target: Address
     counters: LinkCounters = field(default_factory=LinkCounters)
+    signing_key: bytes | None = None
+    link_id: int = 0
 
     def __post_init__(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -51,6 +67,11 @@ class UdpLink:
         self.sock.bind(self.bind)
         self.local_port = int(self.sock.getsockname()[1])
         self.mav = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=1)
+        if self.signing_key is not None:
+            self.mav.signing.secret_key = self.signing_key
+            self.mav.signing.sign_outgoing = True
+            self.mav.signing.link_id = self.link_id
+            self.mav.signing.timestamp = signing_timestamp()
         self.peers: dict[Address, float] = {}
         self._out: list[bytes] = []
         self._out_bytes = 0
@@ -67,6 +88,10 @@ class UdpLink:
                 self._parsers.clear()
             parser = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=1)
             parser.robust_parsing = True
+            if self.signing_key is not None:
+                parser.signing.secret_key = self.signing_key
+                parser.signing.timestamp = signing_timestamp()
+                parser.signing.allow_unsigned_callback = _refuse_unsigned
             self._parsers[addr] = parser
         return parser
 
@@ -83,12 +108,18 @@ class UdpLink:
                 # ICMP port unreachable from an earlier send; nothing to read.
                 continue
             self.counters.rx_datagrams += 1
+            parser = self._parser(addr)
+            bad_sig, rejected = parser.signing.badsig_count, parser.signing.reject_count
             try:
-                msgs = self._parser(addr).parse_buffer(data) or []
+                msgs = parser.parse_buffer(data) or []
             except Exception:  # pymavlink raises on some malformed input even when robust
                 self.counters.rx_bad += 1
                 self._parsers.pop(addr, None)
                 continue
+            if self.signing_key is not None:
+                bad = parser.signing.badsig_count - bad_sig
+                self.counters.rx_bad_signature += bad
+                self.counters.rx_unsigned += parser.signing.reject_count - rejected - bad
             good = False
             for msg in msgs:
                 if msg.get_type() == "BAD_DATA":

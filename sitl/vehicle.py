@@ -76,10 +76,10 @@ BRAKE_DECEL_MPS2 = 3.0
 MAX_UNIQUE_SYSIDS = 254  # MAVLink system ids are 1..255 and 255 is the usual GCS id
 
 
-def sysid_of(i: int) -> int:
-    """Vehicle i's MAVLink system id: i + 1, repeating after 254 vehicles (then a vehicle can only
-    be told apart on its own API port)."""
-    return i % MAX_UNIQUE_SYSIDS + 1
+def sysid_of(i: int, first: int = 1) -> int:
+    """Vehicle i's MAVLink system id: first + i, repeating after 254 vehicles (then a vehicle can
+    only be told apart on its own API port)."""
+    return (first - 1 + i) % MAX_UNIQUE_SYSIDS + 1
 
 
 class Behaviour(enum.Enum):
@@ -163,7 +163,10 @@ class Vehicle:
     def __init__(self, sim: Simulation, i: int) -> None:
         self.sim = sim
         self.i = i
-        self.sysid = sysid_of(i)
+        self.sysid = sysid_of(i, sim.config.first_sysid)
+        self.setpoints_received = 0
+        self.first_setpoint_s: float | None = None
+        self.last_setpoint_s: float | None = None
         self.params = ParamTable(self.param_defs(), bytewise=self.PARAM_BYTEWISE)
         self.params.on_change = self.param_changed
         digest = hashlib.sha256(f"gs-sitl-{self.AUTOPILOT}-{self.sysid}".encode()).digest()

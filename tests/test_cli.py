@@ -73,6 +73,10 @@ BAD = [
     (["--airframe", "{frame}"], "needs a 'source'"),
     (["--summary", "{summary}"], "--force"),
     (["--api-base-port", "65530", "--drones", "10"], "--api-base-port"),
+    (["--signing-key", ""], "--signing-key"),
+    (["--signing-key", "clé"], "--signing-key"),
+    (["--sysid-start", "0"], "--sysid-start"),
+    (["--sysid-start", "255"], "--sysid-start"),
 ]
 
 

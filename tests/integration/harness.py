@@ -37,6 +37,7 @@ class Gcs:
     sysid: int = 255
     compid: int = 190
     spacing_m: float = 3.0
+    signing_key: bytes | None = None
     inbox: list[Received] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -54,6 +55,7 @@ class Gcs:
                 api_base_port=port + 1000 if port < 60000 else port - 1000,
                 gcs_local_base=0,
                 api_local_base=0,
+                signing_key=self.signing_key,
             ),
         )
         self.mav = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=self.compid)
