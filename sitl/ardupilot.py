@@ -146,6 +146,7 @@ class ArduCopterVehicle(Vehicle):
             self.sim.gains.refresh()
         elif name == "WPNAV_ACCEL":
             self.sim.gains.acc_xy_max[self.i] = value / 100.0
+            self.sim.gains.refresh()
         elif name.startswith(("WPNAV_", "PILOT_SPEED", "RTL_SPEED")):
             self.apply_mode_limits()
 

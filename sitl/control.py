@@ -91,6 +91,7 @@ class ControlGains:
         self.yaw_w = np.clip(self.att_p[:, 2] / self.att_p[:, 0], 0.0, 1.0)
         self.att_gain3 = np.column_stack([self.att_p[:, 0], self.att_p[:, 1], self.att_p[:, 0]])
         self.sin_tilt_max = np.sin(self.tilt_max_rad)
+        self.finite_acc = np.isfinite(self.acc_xy_max)
         self.cos_tilt_max = np.cos(self.tilt_max_rad)
 
 
@@ -231,7 +232,18 @@ class CascadeController:
         pos_valid = np.isfinite(sp.pos)
         vel_given = np.isfinite(sp.vel)
         vel_valid = pos_valid | vel_given
-        vel_sp = np.where(pos_valid, g.kp3 * (sp.pos - pos), 0.0) + np.where(vel_given, sp.vel, 0.0)
+        err = np.where(pos_valid, sp.pos - pos, 0.0)
+        corr = g.kp3 * err
+        if g.finite_acc.any():
+            # ArduPilot's sqrt_controller: linear near the target, sqrt-shaped beyond
+            # accel / p^2, so that braking within the acceleration limit is possible.
+            dist = quat.norm(err[:, :2])
+            linear = g.acc_xy_max / np.maximum(g.xy_p, 1e-6) ** 2
+            sqrt_zone = g.finite_acc & (dist > linear)
+            if sqrt_zone.any():
+                speed = np.sqrt(2 * g.acc_xy_max[sqrt_zone] * (dist[sqrt_zone] - linear[sqrt_zone] / 2))
+                corr[sqrt_zone, :2] = err[sqrt_zone, :2] * (speed / dist[sqrt_zone])[:, None]
+        vel_sp = corr + np.where(vel_given, sp.vel, 0.0)
         # Horizontal speed limit on the norm, vertical limits apart (NED: up is negative).
         hspeed = quat.norm(vel_sp[:, :2])
         vel_sp[:, :2] *= np.minimum(1.0, g.xy_vel_max / np.maximum(hspeed, 1e-9))[:, None]
@@ -241,8 +253,7 @@ class CascadeController:
         acc_sp = g.kpv3 * vel_err + self.vel_int - g.kdv3 * state.accel_ned_mps2
         acc_sp = np.where(vel_valid, acc_sp, 0.0)
         acc_sp += np.where(np.isfinite(sp.acc), sp.acc, 0.0)
-        acc_wanted_xy = acc_sp[:, :2].copy()
-        acc_xy = quat.norm(acc_wanted_xy)
+        acc_xy = quat.norm(acc_sp[:, :2])
         clipped = acc_xy > g.acc_xy_max
         if clipped.any():
             acc_sp[clipped, :2] *= (g.acc_xy_max[clipped] / acc_xy[clipped])[:, None]
@@ -260,13 +271,15 @@ class CascadeController:
         saturated_up = collective <= -g.thr_max
         collective = np.maximum(collective, -g.thr_max)
 
-        # Integrators with PX4-style anti-windup: horizontally, remove the part of the error
-        # the tilt limit could not produce (gain 2/Kp); vertically, stop on thrust saturation.
-        limited = tilted | clipped
-        if limited.any():
+        # Integrators with anti-windup: horizontally PX4's tilt correction (gain 2/Kp) and a
+        # clamp while the acceleration limit acts; vertically, stop on thrust saturation.
+        if tilted.any():
+            # PX4's tilt anti-windup: drop the part of the error the tilt could not produce.
             acc_xy_lim = -body_z[:, :2] / body_z[:, 2:3] * GRAVITY_MPS2
-            excess = np.where(limited[:, None], acc_wanted_xy - acc_xy_lim, 0.0)
+            excess = np.where(tilted[:, None], acc_sp[:, :2] - acc_xy_lim, 0.0)
             vel_err[:, :2] -= 2.0 / g.kpv3[:, :2] * excess
+        if clipped.any():
+            vel_err[clipped, :2] = 0.0  # acceleration limit: no horizontal integration
         vel_err[:, 2] = np.where(saturated_up & (vel_err[:, 2] < 0), 0.0, vel_err[:, 2])
         integrate = vel_valid & active[:, None]
         self.vel_int += np.where(integrate, g.kiv3 * vel_err * dt, 0.0)

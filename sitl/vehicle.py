@@ -257,7 +257,8 @@ class Vehicle:
 
     def stopping_point(self) -> np.ndarray:
         v = self.vel.copy()
-        return self.pos + v * np.abs(v) / (2 * BRAKE_DECEL_MPS2)
+        decel = min(BRAKE_DECEL_MPS2, float(self.sim.gains.acc_xy_max[self.i]))
+        return self.pos + v * np.abs(v) / (2 * decel)
 
     def do_arm(self, now_s: float) -> None:
         self.armed = True

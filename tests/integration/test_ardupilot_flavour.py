@@ -84,7 +84,7 @@ def test_targets_only_in_guided_and_velocity_times_out(ap: Gcs):
     g.stream_target(2.0, 10, type_mask=VEL_ONLY, vel=(2.0, 0.0, 0.0))
     assert np.hypot(*g.vehicle().vel[:2]) < 0.2  # ignored outside GUIDED
     assert g.result(176, 1, GUIDED) == ACCEPTED
-    g.stream_target(3.0, 10, type_mask=VEL_ONLY, vel=(2.0, 0.0, 0.0))
+    g.stream_target(6.0, 10, type_mask=VEL_ONLY, vel=(2.0, 0.0, 0.0))
     assert g.vehicle().vel[0] == pytest.approx(2.0, abs=0.15)
     t_last = g.sim.t_s
     g.until(lambda: np.hypot(*g.vehicle().vel[:2]) < 0.3, 10)

@@ -1,0 +1,106 @@
+"""One MAVLink connection of the ground station: framing, identity, signing, tlog, counters.
+
+Each source address gets its own parser, so packets from different vehicles never interleave
+inside one parser; every packet in and out goes to the session tlog.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from groundstation.link.mav import Message, new_mav
+from groundstation.link.tlog import TlogWriter
+from groundstation.link.transport import Address, Transport, open_transport
+
+log = logging.getLogger(__name__)
+
+MAX_PARSERS = 1024
+
+
+@dataclass
+class ConnectionCounters:
+    rx_bytes: int = 0
+    rx_messages: int = 0
+    rx_bad: int = 0
+    rx_bad_signature: int = 0
+    tx_messages: int = 0
+
+
+class Connection:
+    def __init__(
+        self,
+        url: str,
+        sysid: int = 255,
+        compid: int = 190,
+        signing_key: bytes | None = None,
+        tlog: TlogWriter | None = None,
+        transport: Transport | None = None,
+    ) -> None:
+        self.url = url
+        self.transport = transport or open_transport(url)
+        self.sysid, self.compid = sysid, compid
+        self.signing_key = signing_key
+        self.mav = new_mav(sysid, compid, signing_key)
+        self.tlog = tlog
+        self.counters = ConnectionCounters()
+        self._parsers: dict[Address, Any] = {}
+        self.on_message: Callable[[Connection, Address, Message], None] | None = None
+
+    def fileno(self) -> int:
+        return self.transport.fileno()
+
+    def _parser(self, addr: Address) -> Any:
+        parser = self._parsers.get(addr)
+        if parser is None:
+            if len(self._parsers) >= MAX_PARSERS:
+                self._parsers.clear()
+            parser = new_mav(self.sysid, self.compid, self.signing_key)
+            self._parsers[addr] = parser
+        return parser
+
+    def poll(self) -> int:
+        """Read and dispatch everything waiting; returns the number of messages."""
+        count = 0
+        for data, addr in self.transport.read():
+            self.counters.rx_bytes += len(data)
+            parser = self._parser(addr)
+            bad_sig = parser.signing.badsig_count
+            try:
+                msgs = parser.parse_buffer(data) or []
+            except Exception:  # pymavlink raises on some malformed input even when robust
+                self.counters.rx_bad += 1
+                self._parsers.pop(addr, None)
+                continue
+            self.counters.rx_bad_signature += parser.signing.badsig_count - bad_sig
+            for msg in msgs:
+                if msg.get_type() == "BAD_DATA":
+                    self.counters.rx_bad += 1
+                    continue
+                self.counters.rx_messages += 1
+                count += 1
+                if self.tlog is not None:
+                    self.tlog.write(bytes(msg.get_msgbuf()))
+                if self.on_message is not None:
+                    try:
+                        self.on_message(self, addr, msg)
+                    except Exception:
+                        log.exception("%s: handling %s failed", self.url, msg.get_type())
+        return count
+
+    def send(self, msg: Message, addr: Address = None) -> None:
+        """Encode with this connection's sequence numbers and send (to every peer if addr is None)."""
+        buf = bytes(msg.pack(self.mav))
+        self.mav.seq = (self.mav.seq + 1) % 256  # pack() stamps the sequence, send() would advance it
+        self.counters.tx_messages += 1
+        if self.tlog is not None:
+            self.tlog.write(buf)
+        self.transport.write(buf, addr)
+
+    def peers(self) -> list[Address]:
+        return self.transport.peers()
+
+    def close(self) -> None:
+        self.transport.close()

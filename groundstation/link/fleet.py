@@ -1,0 +1,547 @@
+"""The fleet: connections, vehicle registry, telemetry, commands, parameters and streaming on
+one asyncio loop.
+
+Vehicles are keyed by system id from autopilot heartbeats (component 1, not a GCS); each is
+bound to the connection and address it was first heard on, and the same system id heard from
+another address raises an alert instead of being merged. Every operation on several vehicles
+returns one outcome per vehicle.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import time
+from collections.abc import Awaitable, Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from groundstation.link import flavours
+from groundstation.link.commands import (
+    MAV_RESULT_ACCEPTED,
+    CommandRejected,
+    CommandTimeout,
+    LinkCommandError,
+    ModeNotConfirmed,
+    PendingAck,
+    RetryPolicy,
+    UnknownVehicle,
+)
+from groundstation.link.connection import Connection
+from groundstation.link.frames import Geodetic, LocalFrame
+from groundstation.link.mav import Message, mavlink
+from groundstation.link.streamer import Setpoint, StreamSlot
+from groundstation.link.telemetry import VehicleSnapshot, VehicleState
+from groundstation.link.tlog import TlogWriter
+from groundstation.link.transport import Address
+
+log = logging.getLogger(__name__)
+
+MAV_TYPE_GCS = 6
+FORCE_DISARM = 21196
+
+# Streams the control loop and the TUI need (Hz), requested with SET_MESSAGE_INTERVAL.
+DEFAULT_RATES_HZ = {
+    "LOCAL_POSITION_NED": 50.0,
+    "ATTITUDE": 10.0,
+    "GLOBAL_POSITION_INT": 5.0,
+    "EXTENDED_SYS_STATE": 2.0,
+    "SYS_STATUS": 2.0,
+    "GPS_RAW_INT": 1.0,
+    "BATTERY_STATUS": 1.0,
+    "HOME_POSITION": 0.5,
+}
+
+
+@dataclass(frozen=True)
+class FleetConfig:
+    connections: tuple[str, ...] = ("udpin:0.0.0.0:14550",)
+    sysid: int = 255
+    compid: int = 190
+    signing_key: bytes | None = None
+    swarm_origin: Geodetic | None = None  # None: the first vehicle's origin
+    stream_rate_hz: float = 50.0
+    lost_after_s: float = 2.5
+    rates_hz: dict[str, float] = field(default_factory=lambda: dict(DEFAULT_RATES_HZ))
+    tlog: bool = True
+    sessions_dir: Path | None = None
+    policy: RetryPolicy = field(default_factory=RetryPolicy)
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """The result of one vehicle's part in a fleet operation."""
+
+    ok: bool
+    error: str = ""
+
+
+@dataclass(frozen=True)
+class Alert:
+    t_s: float
+    sysid: int
+    text: str
+
+
+@dataclass
+class VehicleEntry:
+    state: VehicleState
+    conn: Connection
+    addr: Address
+    stream: StreamSlot = field(default_factory=StreamSlot)
+    streaming: bool = False
+
+
+@dataclass
+class FleetStats:
+    rx_messages: int = 0
+    rx_cpu_s: float = 0.0
+    tx_setpoints: int = 0
+    tx_cpu_s: float = 0.0
+    stream_ticks: int = 0
+    stream_late_s: float = 0.0
+
+
+class Fleet:
+    def __init__(self, config: FleetConfig | None = None) -> None:
+        self.config = config or FleetConfig()
+        self.connections: list[Connection] = []
+        self.vehicles: dict[int, VehicleEntry] = {}
+        self.alerts: list[Alert] = []
+        self.stats = FleetStats()
+        self.swarm_origin: Geodetic | None = self.config.swarm_origin
+        self.tlog: TlogWriter | None = None
+        self._pending: dict[tuple[int, int], PendingAck] = {}
+        self._locks: dict[tuple[int, int], asyncio.Lock] = {}
+        self._param_waiters: dict[tuple[int, str], asyncio.Future[Message]] = {}
+        self._duplicates: set[tuple[int, str, Address]] = set()
+        self._timesync: dict[tuple[int, int], float] = {}
+        self._tasks: list[asyncio.Task[None]] = []
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._t0 = time.monotonic()
+        self.on_discovered: Callable[[int], None] | None = None
+
+    # ---- life cycle ---------------------------------------------------------------------
+    async def start(self) -> None:
+        self._loop = asyncio.get_running_loop()
+        if self.config.tlog:
+            self.tlog = TlogWriter.new_session(self.config.sessions_dir)
+        try:
+            for url in self.config.connections:
+                conn = Connection(url, self.config.sysid, self.config.compid, self.config.signing_key, self.tlog)
+                conn.on_message = self._on_message
+                self.connections.append(conn)
+                self._loop.add_reader(conn.fileno(), self._poll, conn)
+        except Exception:
+            await self.close()
+            raise
+        self._tasks = [
+            asyncio.create_task(self._periodic(1.0, self._send_heartbeats)),
+            asyncio.create_task(self._periodic(1.0, self._send_timesync)),
+            asyncio.create_task(self._periodic(0.2, self._check_lost)),
+            asyncio.create_task(self._periodic(1.0 / self.config.stream_rate_hz, self._stream, measure=True)),
+        ]
+        self._send_heartbeats()  # say hello at once: udpout peers learn our address
+
+    async def close(self) -> None:
+        for task in self._tasks:
+            task.cancel()
+        for task in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+        self._tasks = []
+        for conn in self.connections:
+            if self._loop is not None:
+                self._loop.remove_reader(conn.fileno())
+            conn.close()
+        self.connections = []
+        if self.tlog is not None:
+            self.tlog.close()
+
+    async def __aenter__(self) -> Fleet:
+        await self.start()
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.close()
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    async def _periodic(self, period_s: float, fn: Callable[[], None], measure: bool = False) -> None:
+        """Run fn on absolute deadlines t0 + k * period (no drift), measuring lateness."""
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        k = 0
+        while True:
+            k += 1
+            deadline = t0 + k * period_s
+            delay = deadline - loop.time()
+            if delay > 0:
+                await asyncio.sleep(delay)
+            elif delay < -period_s:  # fell behind by more than a period: skip, do not burst
+                skipped = int(-delay // period_s)
+                k += skipped
+            if measure:
+                self.stats.stream_ticks += 1
+                self.stats.stream_late_s += max(0.0, loop.time() - deadline)
+            try:
+                fn()
+            except Exception:
+                log.exception("periodic task %s failed", getattr(fn, "__name__", fn))
+
+    # ---- inbound ------------------------------------------------------------------------
+    def _poll(self, conn: Connection) -> None:
+        t0 = time.process_time()
+        n = conn.poll()
+        self.stats.rx_messages += n
+        self.stats.rx_cpu_s += time.process_time() - t0
+
+    def _alert(self, sysid: int, text: str) -> None:
+        self.alerts.append(Alert(self.now(), sysid, text))
+        log.warning("vehicle %d: %s", sysid, text)
+
+    def _on_message(self, conn: Connection, addr: Address, msg: Message) -> None:
+        sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+        mtype = msg.get_type()
+        now = self.now()
+        entry = self.vehicles.get(sysid)
+        if mtype == "HEARTBEAT":
+            if compid != 1 or msg.type == MAV_TYPE_GCS or msg.autopilot == flavours.MAV_AUTOPILOT_INVALID:
+                return  # ground stations, cameras, companions...
+            if entry is None:
+                entry = VehicleEntry(VehicleState(sysid, msg.autopilot, conn.url, now), conn, addr)
+                self.vehicles[sysid] = entry
+                entry.state.on_heartbeat(msg, now)
+                entry.state.count(msg, now)
+                asyncio.get_running_loop().create_task(self._setup_vehicle(sysid))
+                if self.on_discovered is not None:
+                    self.on_discovered(sysid)
+                return
+        if entry is None or compid != 1:
+            return
+        if entry.conn is not conn or entry.addr != addr:
+            if now - entry.state.last_heartbeat > self.config.lost_after_s and mtype == "HEARTBEAT":
+                self._alert(sysid, f"moved from {entry.conn.url} {entry.addr} to {conn.url} {addr}")
+                entry.conn, entry.addr = conn, addr
+            else:
+                key = (sysid, conn.url, addr)
+                if key not in self._duplicates:
+                    self._duplicates.add(key)
+                    self._alert(sysid, f"duplicate system id: also heard on {conn.url} from {addr}; ignored")
+                return
+        state = entry.state
+        state.count(msg, now)
+        handler = VehicleState.HANDLERS.get(mtype)
+        if handler is not None:
+            was_lost = state.lost
+            handler(state, msg, now)
+            if mtype == "HEARTBEAT" and was_lost:
+                self._alert(sysid, "link regained")
+            elif mtype in ("HOME_POSITION", "GPS_GLOBAL_ORIGIN"):
+                self._update_frame(state)
+            elif mtype == "STATUSTEXT" and msg.severity <= 4:
+                self._alert(sysid, f"STATUSTEXT: {msg.text}")
+        elif mtype == "COMMAND_ACK":
+            if msg.target_system in (0, self.config.sysid) and msg.target_component in (0, self.config.compid):
+                pending = self._pending.get((sysid, msg.command))
+                if pending is not None:
+                    pending.ack(msg.result)
+        elif mtype == "PARAM_VALUE":
+            name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
+            fut = self._param_waiters.get((sysid, name.rstrip("\x00")))
+            if fut is not None and not fut.done():
+                fut.set_result(msg)
+        elif mtype == "TIMESYNC" and msg.tc1 != 0:
+            sent = self._timesync.pop((sysid, msg.ts1), None)
+            if sent is not None:
+                state.rtt_s = now - sent
+
+    def _update_frame(self, state: VehicleState) -> None:
+        origin = state.local_origin()
+        if origin is None:
+            return
+        if self.swarm_origin is None:
+            self.swarm_origin = state.home or origin
+            for other in self.vehicles.values():
+                other.state.frame = None
+        for entry in self.vehicles.values():
+            s = entry.state
+            o = s.local_origin()
+            if o is not None and (s.frame is None or s.frame.origin != o):
+                s.frame = LocalFrame.between(o, self.swarm_origin)
+
+    async def _setup_vehicle(self, sysid: int) -> None:
+        """Ask for the origin and home, and the telemetry rates the control loop needs."""
+        requests = [self.command(sysid, 512, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN),
+                    self.command(sysid, 512, mavlink.MAVLINK_MSG_ID_HOME_POSITION)]  # fmt: skip
+        for name, hz in self.config.rates_hz.items():
+            msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
+            requests.append(self.command(sysid, 511, msg_id, 1e6 / hz if hz > 0 else -1))
+        for outcome in await asyncio.gather(*requests, return_exceptions=True):
+            if isinstance(outcome, Exception) and not isinstance(outcome, LinkCommandError):
+                log.warning("vehicle %d setup: %s", sysid, outcome)
+
+    # ---- periodic tasks -----------------------------------------------------------------
+    def _send_heartbeats(self) -> None:
+        for conn in self.connections:
+            hb = conn.mav.heartbeat_encode(MAV_TYPE_GCS, flavours.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3)
+            for peer in conn.peers():
+                conn.send(hb, peer)
+
+    def _send_timesync(self) -> None:
+        now = self.now()
+        self._timesync = {k: t for k, t in self._timesync.items() if now - t < 5.0}
+        for sysid, entry in self.vehicles.items():
+            ts1 = time.monotonic_ns()
+            self._timesync[(sysid, ts1)] = now
+            entry.conn.send(entry.conn.mav.timesync_encode(0, ts1), entry.addr)
+
+    def _check_lost(self) -> None:
+        now = self.now()
+        for sysid, entry in self.vehicles.items():
+            s = entry.state
+            if not s.lost and now - s.last_heartbeat > self.config.lost_after_s:
+                s.lost = True
+                self._alert(sysid, f"link lost: no heartbeat for {now - s.last_heartbeat:.1f} s")
+
+    def _stream(self) -> None:
+        t0 = time.process_time()
+        now = self.now()
+        t_ms = int((now - self._t0) * 1000) & 0xFFFFFFFF
+        sent = 0
+        for sysid, entry in self.vehicles.items():
+            if not entry.streaming:
+                continue
+            state = entry.state
+            frame = state.frame
+            if frame is None:
+                continue
+
+            def to_ned(enu: tuple[float, float, float], is_vec: bool, frame: LocalFrame = frame) -> np.ndarray:
+                return frame.vec_enu_to_ned(np.array(enu)) if is_vec else frame.enu_to_ned(np.array(enu))
+
+            out = entry.stream.next_message(now, state.local_ned, state.attitude[2], to_ned)
+            if out is None:
+                continue
+            mask, pos, vel, yaw = out
+            msg = entry.conn.mav.set_position_target_local_ned_encode(
+                t_ms, sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, mask, *pos, *vel, 0.0, 0.0, 0.0, yaw, 0.0
+            )
+            entry.conn.send(msg, entry.addr)
+            entry.stream.sent += 1
+            sent += 1
+        self.stats.tx_setpoints += sent
+        self.stats.tx_cpu_s += time.process_time() - t0
+
+    # ---- queries ------------------------------------------------------------------------
+    def snapshot(self, sysid: int) -> VehicleSnapshot:
+        return self._entry(sysid).state.snapshot(self.now())
+
+    def snapshots(self) -> list[VehicleSnapshot]:
+        now = self.now()
+        return [e.state.snapshot(now) for _, e in sorted(self.vehicles.items())]
+
+    def sysids(self) -> list[int]:
+        return sorted(self.vehicles)
+
+    def _entry(self, sysid: int) -> VehicleEntry:
+        entry = self.vehicles.get(sysid)
+        if entry is None:
+            raise UnknownVehicle(sysid, "lookup", "not discovered")
+        return entry
+
+    async def wait_for_vehicles(self, count: int, timeout_s: float = 10.0, with_frame: bool = True) -> list[int]:
+        """Wait until ``count`` vehicles are known (and placed in the shared frame)."""
+        deadline = self.now() + timeout_s
+        while True:
+            ready = [s for s, e in self.vehicles.items() if not with_frame or e.state.frame is not None]
+            if len(ready) >= count:
+                return sorted(ready)
+            if self.now() > deadline:
+                raise TimeoutError(f"{len(ready)} of {count} vehicles ready after {timeout_s:.0f} s")
+            await asyncio.sleep(0.05)
+
+    async def wait_until(self, predicate: Callable[[], bool], timeout_s: float, what: str = "condition") -> None:
+        deadline = self.now() + timeout_s
+        while not predicate():
+            if self.now() > deadline:
+                raise TimeoutError(f"{what} not met within {timeout_s:.1f} s")
+            await asyncio.sleep(0.02)
+
+    # ---- commands -----------------------------------------------------------------------
+    async def command(self, sysid: int, command: int, *params: float, frame: int | None = None,
+                      policy: RetryPolicy | None = None) -> int:  # fmt: skip
+        """COMMAND_LONG (or COMMAND_INT when ``frame`` is given); returns ACCEPTED or raises."""
+        entry = self._entry(sysid)
+        policy = policy or self.config.policy
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        key = (sysid, command)
+        lock = self._locks.setdefault(key, asyncio.Lock())
+        async with lock:
+            pending = PendingAck()
+            self._pending[key] = pending
+            try:
+                for attempt in range(policy.retries + 1):
+                    conn = entry.conn
+                    if frame is None:
+                        msg = conn.mav.command_long_encode(sysid, 1, command, attempt, *p)
+                    else:
+                        x = 2**31 - 1 if math.isnan(p[4]) else round(p[4] * 1e7)
+                        y = 2**31 - 1 if math.isnan(p[5]) else round(p[5] * 1e7)
+                        msg = conn.mav.command_int_encode(sysid, 1, frame, command, 0, 0, *p[:4], x, y, p[6])
+                    conn.send(msg, entry.addr)
+                    timeout = policy.timeout_s
+                    while True:
+                        progress: asyncio.Future[object] = asyncio.ensure_future(pending.in_progress.wait())
+                        waiting: list[asyncio.Future[object]] = [pending.future, progress]  # type: ignore[list-item]
+                        await asyncio.wait(waiting, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
+                        progress.cancel()
+                        if pending.future.done():
+                            result = pending.future.result()
+                            if result != MAV_RESULT_ACCEPTED:
+                                raise CommandRejected(sysid, f"command {command}", result)
+                            return result
+                        if pending.in_progress.is_set():
+                            pending.in_progress.clear()
+                            timeout = policy.in_progress_timeout_s
+                            continue
+                        break
+                raise CommandTimeout(sysid, f"command {command}", f"no COMMAND_ACK after {policy.retries + 1} tries")
+            finally:
+                self._pending.pop(key, None)
+
+    async def set_mode(self, sysid: int, mode: str, confirm_s: float = 3.0) -> None:
+        """Change mode through the flavour's numbering; confirmed by the heartbeat."""
+        entry = self._entry(sysid)
+        flavour = entry.state.flavour
+        try:
+            params = flavours.mode_params(flavour, mode)
+        except ValueError as exc:
+            raise LinkCommandError(sysid, "set mode", str(exc)) from None
+        base = params[0] + (128 if entry.state.armed else 0)
+        await self.command(sysid, 176, base, params[1], params[2])
+        want = flavours.resolve_mode(flavour, mode)
+        try:
+            await self.wait_until(lambda: entry.state.mode == want, confirm_s, f"mode {want}")
+        except TimeoutError:
+            raise ModeNotConfirmed(sysid, "set mode", f"heartbeat still shows {entry.state.mode}, not {want}") from None
+
+    async def arm(self, sysid: int) -> None:
+        await self.command(sysid, 400, 1)
+
+    async def disarm(self, sysid: int, force: bool = False) -> None:
+        await self.command(sysid, 400, 0, FORCE_DISARM if force else 0)
+
+    async def takeoff(self, sysid: int, altitude_m: float) -> None:
+        """Arm and climb to ``altitude_m`` above home, the way each flavour wants it."""
+        entry = self._entry(sysid)
+        if entry.state.flavour == "ardupilot":
+            await self.set_mode(sysid, "GUIDED")
+            await self.arm(sysid)
+            await self.command(sysid, 22, 0, 0, 0, 0, 0, 0, altitude_m)
+            return
+        home = entry.state.home
+        if home is None:
+            raise LinkCommandError(sysid, "takeoff", "home position not known yet")
+        await self.arm(sysid)
+        nan = math.nan
+        await self.command(sysid, 22, nan, 0, 0, nan, nan, nan, home.alt_m + altitude_m)
+
+    async def land(self, sysid: int) -> None:
+        await self.command(sysid, 21, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+
+    async def rtl(self, sysid: int) -> None:
+        await self.command(sysid, 20)
+
+    async def hold(self, sysid: int) -> None:
+        self._entry(sysid).streaming = False
+        await self.set_mode(sysid, "hold")
+
+    async def kill(self, sysid: int) -> None:
+        """Force disarm: motors stop wherever the vehicle is."""
+        self._entry(sysid).streaming = False
+        await self.disarm(sysid, force=True)
+
+    # ---- external control ---------------------------------------------------------------
+    def set_setpoint(self, sysid: int, setpoint: Setpoint) -> None:
+        self._entry(sysid).stream.setpoint = setpoint
+
+    def stream(self, sysid: int, on: bool = True) -> None:
+        self._entry(sysid).streaming = on
+
+    async def enter_external_control(self, sysid: int, altitude_m: float, climb_timeout_s: float = 30.0) -> None:
+        """Airborne at ``altitude_m`` and following setpoints (PX4 OFFBOARD, ArduPilot GUIDED)."""
+        entry = self._entry(sysid)
+        if not entry.state.armed or entry.state.landed_state != 2:
+            await self.takeoff(sysid, altitude_m)
+            await self.wait_until(
+                lambda: (entry.state.global_pos or (0, 0, 0, 0))[3] > altitude_m - 0.3,
+                climb_timeout_s,
+                f"vehicle {sysid} at {altitude_m} m",
+            )
+        entry.stream.setpoint = None  # stream a hold where it is until the caller sets a target
+        entry.stream.hold_ned = None
+        entry.streaming = True
+        if entry.state.flavour == "px4":
+            await asyncio.sleep(1.2)  # PX4: setpoints for >= 1 s before OFFBOARD
+        await self.set_mode(sysid, "external")
+
+    # ---- parameters ---------------------------------------------------------------------
+    async def _param_request(self, sysid: int, name: str, send: Callable[[Connection], Message]) -> Message:
+        entry = self._entry(sysid)
+        policy = self.config.policy
+        key = (sysid, name)
+        for _ in range(policy.retries + 1):
+            fut: asyncio.Future[Message] = asyncio.get_running_loop().create_future()
+            self._param_waiters[key] = fut
+            entry.conn.send(send(entry.conn), entry.addr)
+            try:
+                return await asyncio.wait_for(fut, policy.timeout_s)
+            except TimeoutError:
+                continue
+            finally:
+                self._param_waiters.pop(key, None)
+        raise CommandTimeout(sysid, f"parameter {name}", "no PARAM_VALUE")
+
+    async def get_param(self, sysid: int, name: str) -> tuple[float, int]:
+        """(value, MAV_PARAM_TYPE), decoded with the flavour's encoding."""
+        msg = await self._param_request(
+            sysid, name, lambda c: c.mav.param_request_read_encode(sysid, 1, name.encode(), -1)
+        )
+        flavour = self._entry(sysid).state.flavour
+        return flavours.decode_param(flavour, msg.param_type, msg.param_value), msg.param_type
+
+    async def set_param(self, sysid: int, name: str, value: float) -> float:
+        """Set and confirm by the echo; raises when the vehicle keeps another value."""
+        _, ptype = await self.get_param(sysid, name)
+        flavour = self._entry(sysid).state.flavour
+        wire = flavours.encode_param(flavour, ptype, value)
+        msg = await self._param_request(
+            sysid, name, lambda c: c.mav.param_set_encode(sysid, 1, name.encode(), wire, ptype)
+        )
+        got = flavours.decode_param(flavour, msg.param_type, msg.param_value)
+        if not math.isclose(got, value, rel_tol=1e-6, abs_tol=1e-6):
+            raise LinkCommandError(sysid, f"parameter {name}", f"vehicle kept {got:g}, not {value:g}")
+        return got
+
+    # ---- fleet operations ---------------------------------------------------------------
+    async def each(
+        self, operation: Callable[[int], Awaitable[object]], sysids: Iterable[int] | None = None
+    ) -> dict[int, Outcome]:
+        """Run an operation on several vehicles at once; one outcome per vehicle."""
+        ids = sorted(self.vehicles) if sysids is None else list(sysids)
+        results = await asyncio.gather(*(operation(s) for s in ids), return_exceptions=True)
+        out: dict[int, Outcome] = {}
+        for sysid, result in zip(ids, results, strict=True):
+            if isinstance(result, BaseException):
+                if not isinstance(result, LinkCommandError | TimeoutError):
+                    log.exception("vehicle %d: operation failed", sysid, exc_info=result)
+                out[sysid] = Outcome(False, str(result))
+            else:
+                out[sysid] = Outcome(True)
+        return out
