@@ -9,7 +9,9 @@ USAGE = """usage: gs <command> [options]
 
 commands:
   sitl     run the bundled multi-vehicle MAVLink simulator
-  bench    run benchmarks and print figures (gs bench sitl)
+  status   connect, discover the fleet and print every vehicle's state
+  replay   play back a session tlog (a summary, headless)
+  bench    run benchmarks and print figures (gs bench sitl|link)
 
 Run 'gs <command> --help' for a command's options.
 """
@@ -30,6 +32,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         from sitl.cli import main as sitl_main
 
         return sitl_main(rest, prog="gs sitl")
+    if command == "status":
+        from groundstation.status import main as status_main
+
+        return status_main(rest)
+    if command == "replay":
+        from groundstation.replay import main as replay_main
+
+        return replay_main(rest)
     if command == "bench":
         from groundstation.bench.cli import main as bench_main
 

@@ -2,7 +2,9 @@
 
 PX4: custom_mode = main << 16 | sub << 24 (src/modules/commander/px4_custom_mode.h).
 ArduCopter: custom_mode is the mode number (ArduCopter/mode.h). PX4 sends integer parameters
-byte-wise in PARAM_VALUE's float; ArduPilot casts them.
+byte-wise in PARAM_VALUE's float; ArduPilot casts them. (Byte-wise values beyond +-2**22 whose
+bit pattern is a signalling NaN do not survive Python's float conversion; no PX4 parameter
+uses that range.)
 """
 
 from __future__ import annotations

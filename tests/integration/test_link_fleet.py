@@ -183,3 +183,20 @@ async def test_signing_only_the_key_holder_commands():
             await asyncio.sleep(2.0)
             assert intruder.vehicles == {}  # every vehicle message fails the signature check
             assert intruder.connections[0].counters.rx_bad_signature > 5
+
+
+async def test_parameters_read_and_set_with_each_flavours_encoding():
+    with run_sitl(2, "px4,ardupilot") as sitl:
+        async with Fleet(_config(f"udpin:127.0.0.1:{sitl.gcs_port}")) as fleet:
+            await fleet.wait_for_vehicles(2, 10)
+            assert await fleet.get_param(1, "NAV_DLL_ACT") == (0.0, 6)  # PX4 INT32, byte-wise
+            assert await fleet.set_param(1, "NAV_DLL_ACT", 2) == 2.0
+            assert await fleet.get_param(2, "FS_GCS_ENABLE") == (0.0, 2)  # ArduPilot INT8, cast
+            assert await fleet.set_param(2, "FS_GCS_ENABLE", 5) == 5.0
+            assert await fleet.set_param(1, "MIS_TAKEOFF_ALT", 7.5) == 7.5
+            from groundstation.link.commands import LinkCommandError
+
+            with pytest.raises(LinkCommandError, match="kept 7.5"):
+                await fleet.set_param(1, "MIS_TAKEOFF_ALT", 5000.0)  # out of range: refused
+            with pytest.raises(LinkCommandError, match="no PARAM_VALUE"):
+                await fleet.get_param(1, "NO_SUCH_PARAM")

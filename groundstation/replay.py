@@ -1,0 +1,104 @@
+"""``gs replay FILE.tlog``: play a session log back; headless, it prints what the log holds."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections import Counter, defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NoReturn
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+@dataclass
+class SourceSummary:
+    messages: Counter[str] = field(default_factory=Counter)
+    modes: list[str] = field(default_factory=list)
+    autopilot: str = "-"
+    armed_changes: int = 0
+    texts: list[str] = field(default_factory=list)
+    _armed: bool | None = None
+
+
+@dataclass
+class LogSummary:
+    path: Path
+    first_s: float | None = None
+    last_s: float | None = None
+    total: int = 0
+    bad: int = 0
+    sources: dict[tuple[int, int], SourceSummary] = field(default_factory=lambda: defaultdict(SourceSummary))
+
+    @property
+    def duration_s(self) -> float:
+        return 0.0 if self.first_s is None or self.last_s is None else self.last_s - self.first_s
+
+
+def summarise(path: Path) -> LogSummary:
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    from groundstation.link import flavours
+
+    out = LogSummary(path)
+    log = mavutil.mavlink_connection(str(path), robust_parsing=True)
+    while True:
+        msg = log.recv_msg()
+        if msg is None:
+            break
+        if msg.get_type() == "BAD_DATA":
+            out.bad += 1
+            continue
+        t = getattr(msg, "_timestamp", None)
+        if t is not None:
+            out.first_s = t if out.first_s is None else out.first_s
+            out.last_s = t
+        out.total += 1
+        src = out.sources[(msg.get_srcSystem(), msg.get_srcComponent())]
+        src.messages[msg.get_type()] += 1
+        if msg.get_type() == "HEARTBEAT":
+            flavour = flavours.flavour_of(msg.autopilot)
+            src.autopilot = flavour if msg.type != 6 else "gcs"
+            if msg.type == 6:
+                continue  # a ground station has no flight mode
+            mode = flavours.mode_name(flavour, msg.base_mode, msg.custom_mode)
+            if not src.modes or src.modes[-1] != mode:
+                src.modes.append(mode)
+            armed = bool(msg.base_mode & 128)
+            if src._armed is not None and armed != src._armed:
+                src.armed_changes += 1
+            src._armed = armed
+        elif msg.get_type() == "STATUSTEXT":
+            src.texts.append(msg.text)
+    return out
+
+
+def render(s: LogSummary) -> str:
+    lines = [f"{s.path}: {s.total} messages over {s.duration_s:.1f} s ({s.bad} bad)"]
+    for (sysid, compid), src in sorted(s.sources.items()):
+        top = ", ".join(f"{k} {v}" for k, v in src.messages.most_common(4))
+        modes = " > ".join(src.modes[:12]) or "-"
+        lines.append(f"  {sysid}:{compid} {src.autopilot}: {sum(src.messages.values())} messages ({top}); "
+                     f"modes {modes}; armed changes {src.armed_changes}; {len(src.texts)} texts")  # fmt: skip
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = _Parser(prog="gs replay", description="Play back a session tlog (headless: a summary).")
+    p.add_argument("tlog", type=Path, help="a .tlog file written by gs (or MAVProxy, QGroundControl)")
+    args = p.parse_args(argv)
+    if not args.tlog.is_file():
+        p.error(f"{args.tlog}: no such file")
+    summary = summarise(args.tlog)
+    if summary.total == 0:
+        p.error(f"{args.tlog}: no MAVLink messages found (not a tlog?)")
+    sys.stdout.write(render(summary) + "\n")
+    return 0
