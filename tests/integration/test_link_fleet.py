@@ -196,7 +196,7 @@ async def test_parameters_read_and_set_with_each_flavours_encoding():
             assert await fleet.set_param(1, "MIS_TAKEOFF_ALT", 7.5) == 7.5
             from groundstation.link.commands import LinkCommandError
 
-            with pytest.raises(LinkCommandError, match="kept 7.5"):
+            with pytest.raises(LinkCommandError, match=r"kept 7\.5"):
                 await fleet.set_param(1, "MIS_TAKEOFF_ALT", 5000.0)  # out of range: refused
             with pytest.raises(LinkCommandError, match="no PARAM_VALUE"):
                 await fleet.get_param(1, "NO_SUCH_PARAM")
