@@ -122,6 +122,7 @@ class Fleet:
         self._timesync: dict[tuple[int, int], float] = {}
         self._tasks: list[asyncio.Task[None]] = []
         self._loop: asyncio.AbstractEventLoop | None = None
+        self._readers: dict[int, int] = {}  # connection -> file descriptor being watched
         self._t0 = time.monotonic()
         self.on_discovered: Callable[[int], None] | None = None
 
@@ -135,6 +136,7 @@ class Fleet:
                 conn = Connection(url, self.config.sysid, self.config.compid, self.config.signing_key, self.tlog)
                 conn.on_message = self._on_message
                 self.connections.append(conn)
+                self._readers[id(conn)] = conn.fileno()
                 self._loop.add_reader(conn.fileno(), self._poll, conn)
         except Exception:
             await self.close()
@@ -155,8 +157,9 @@ class Fleet:
                 await task
         self._tasks = []
         for conn in self.connections:
-            if self._loop is not None:
-                self._loop.remove_reader(conn.fileno())
+            fd = self._readers.pop(id(conn), None)
+            if self._loop is not None and fd is not None:
+                self._loop.remove_reader(fd)
             conn.close()
         self.connections = []
         if self.tlog is not None:
@@ -200,6 +203,12 @@ class Fleet:
         n = conn.poll()
         self.stats.rx_messages += n
         self.stats.rx_cpu_s += time.process_time() - t0
+        fd = conn.fileno()
+        if fd != self._readers.get(id(conn)) and self._loop is not None:
+            # TCP servers accept a client, TCP clients reconnect: watch the new descriptor.
+            self._loop.remove_reader(self._readers[id(conn)])
+            self._readers[id(conn)] = fd
+            self._loop.add_reader(fd, self._poll, conn)
 
     def _alert(self, sysid: int, text: str) -> None:
         self.alerts.append(Alert(self.now(), sysid, text))

@@ -47,12 +47,12 @@ async def test_eight_vehicles_on_one_gcs_port_and_on_their_own_ports():
 
 
 async def test_fleet_operations_return_a_result_per_vehicle():
-    with run_sitl(4, "px4,ardupilot", speed=2.0) as sitl:
+    with run_sitl(8, "px4,ardupilot", speed=2.0) as sitl:
         async with Fleet(_config(f"udpin:127.0.0.1:{sitl.gcs_port}")) as fleet:
-            await fleet.wait_for_vehicles(4, 10)
+            await fleet.wait_for_vehicles(8, 10)
             await fleet.set_mode(3, "LAND")  # PX4 refuses to arm in Land
             armed = await fleet.each(fleet.arm)
-            assert [armed[s].ok for s in (1, 2, 3, 4)] == [True, True, False, True]
+            assert [armed[s].ok for s in range(1, 9)] == [True, True, False, True, True, True, True, True]
             assert "TEMPORARILY_REJECTED" in armed[3].error
             await fleet.set_mode(3, "HOLD")
             took = await fleet.each(lambda s: fleet.takeoff(s, 3.0))

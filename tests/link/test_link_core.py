@@ -192,3 +192,28 @@ def test_local_frames_agree_with_geodesy(lat0, lon0, dn, de, du, local):
     np.testing.assert_allclose(frame.ned_to_enu(np.array(local)), expected, atol=2e-3)
     np.testing.assert_allclose(frame.enu_to_ned(frame.ned_to_enu(np.array(local))), local, atol=1e-6)
     assert math.isclose(np.linalg.det(frame.a), 1.0, abs_tol=1e-9)  # a rotation: both frames right-handed
+
+
+async def test_tcp_server_connection_accepts_a_vehicle():
+    port = _free_port()
+    from pymavlink.dialects.v20 import common as mavlink
+
+    async with Fleet(FleetConfig(connections=(f"tcpin:127.0.0.1:{port}",), tlog=False)) as fleet:
+        await asyncio.sleep(0.2)
+        reader, writer = await asyncio.open_connection("127.0.0.1", port)
+        mav = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
+        parser = mavlink.MAVLink(None)
+        got: list[str] = []
+        for _ in range(30):
+            writer.write(mav.heartbeat_encode(2, 3, 1, 4, 3, 3).pack(mav))
+            await writer.drain()
+            mav.seq = (mav.seq + 1) % 256
+            try:
+                data = await asyncio.wait_for(reader.read(4096), 0.1)
+                got += [m.get_type() for m in parser.parse_buffer(data) or []]
+            except TimeoutError:
+                pass
+        assert fleet.sysids() == [7] and fleet.snapshot(7).autopilot == "ardupilot"
+        assert fleet.snapshot(7).mode == "GUIDED"
+        assert "HEARTBEAT" in got  # the station's own heartbeat comes back over the same stream
+        writer.close()
