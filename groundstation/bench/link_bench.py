@@ -128,14 +128,14 @@ def run(sizes: tuple[int, ...], seconds: float, repeat: int) -> tuple[str, dict[
     rows, data = [], []
     for runs in results:
         fig = {key: Figure.of([r[key] for r in runs]) for key in runs[0] if key not in ("n", "discovered")}
-        n = runs[0]["n"]
+        size = int(runs[0]["n"])
         rows.append([
-            str(n), str(min(r["discovered"] for r in runs)), f"{fig['rx_messages_per_s'].median:,.0f}",
+            str(size), str(min(r["discovered"] for r in runs)), f"{fig['rx_messages_per_s'].median:,.0f}",
             fig["rx_us_per_message"].text(".1f"), fig["raw_parse_us"].text(".1f"),
             f"{fig['setpoints_per_s'].median:,.0f}", fig["tx_us_per_setpoint"].text(".1f"),
             fig["raw_encode_us"].text(".1f"),
         ])  # fmt: skip
-        data.append({"n": n, **{k: v.as_dict() for k, v in fig.items()}})
+        data.append({"n": size, **{k: v.as_dict() for k, v in fig.items()}})
     text = "Fleet link CPU cost, loopback UDP, telemetry mix 66 msg/s/vehicle, setpoints 50 Hz/vehicle, tlog on\n"
     text += table(["N", "found", "rx msg/s", "us/rx msg", "raw parse us", "setpoints/s", "us/setpoint",
                    "raw encode us"], rows)  # fmt: skip
