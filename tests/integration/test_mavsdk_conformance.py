@@ -135,10 +135,13 @@ async def _fly_one(port: int, flavour: str) -> dict[str, float]:
 
 
 @pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
-async def test_mavsdk_flies_three_vehicles(flavour: str) -> None:
+async def test_mavsdk_flies_three_vehicles(flavour: str, capsys: pytest.CaptureFixture[str]) -> None:
     with run_sitl(3, flavour, speed=SPEED) as sitl:
         results = await asyncio.gather(*(_fly_one(sitl.api_base_port + i, flavour) for i in range(3)))
         assert sitl.proc.poll() is None, "SITL exited"
+    worst = max(max(e.values()) for e in results)
+    with capsys.disabled():
+        print(f"\n  MAVSDK {flavour}: 3 vehicles, 10 targets each, worst distance {worst:.3f} m")
     for errors in results:
         assert len(errors) == 10
         for name, error in errors.items():
