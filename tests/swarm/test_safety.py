@@ -21,7 +21,7 @@ def _fly(pos, cmd_fn, limits, seconds, lag_s=0.4, **kw):  # type: ignore[no-unty
     closest = np.inf
     trace = []
     for k in range(round(seconds / DT)):
-        safe, report = apply(pos, vel, cmd_fn(pos, k * DT), prev, DT, limits, **kw)
+        safe, _ = apply(pos, vel, cmd_fn(pos, k * DT), prev, DT, limits, **kw)
         prev = safe
         vel += (safe - vel) * (DT / lag_s)
         pos = pos + vel * DT
