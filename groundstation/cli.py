@@ -8,6 +8,7 @@ from collections.abc import Sequence
 USAGE = """usage: gs <command> [options]
 
 commands:
+  fly      fly the swarm (headless course flights with a report)
   sitl     run the bundled multi-vehicle MAVLink simulator
   status   connect, discover the fleet and print every vehicle's state
   replay   play back a session tlog (a summary, headless)
@@ -32,6 +33,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from sitl.cli import main as sitl_main
 
         return sitl_main(rest, prog="gs sitl")
+    if command == "fly":
+        from groundstation.flight.fly import main as fly_main
+
+        return fly_main(rest)
     if command == "status":
         from groundstation.status import main as status_main
 

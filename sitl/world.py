@@ -113,7 +113,7 @@ def parse_world(data: Any, path: str) -> World:
         return World()
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping with an 'obstacles' list")
-    unknown = set(data) - {"obstacles"}
+    unknown = set(data) - {"obstacles", "name", "description", "start_altitude_m"}
     if unknown:
         raise ConfigError(f"{path}: unknown key '{sorted(unknown)[0]}' (expected 'obstacles')")
     items = data.get("obstacles")

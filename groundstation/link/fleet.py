@@ -94,6 +94,7 @@ class VehicleEntry:
     addr: Address
     stream: StreamSlot = field(default_factory=StreamSlot)
     streaming: bool = False
+    last_sent_s: float = -1e9
 
 
 @dataclass
@@ -318,13 +319,14 @@ class Fleet:
                 s.lost = True
                 self._alert(sysid, f"link lost: no heartbeat for {now - s.last_heartbeat:.1f} s")
 
-    def _stream(self) -> None:
+    def _stream(self, force: bool = False) -> None:
         t0 = time.process_time()
         now = self.now()
+        fresh = 0.5 / self.config.stream_rate_hz
         t_ms = int((now - self._t0) * 1000) & 0xFFFFFFFF
         sent = 0
         for sysid, entry in self.vehicles.items():
-            if not entry.streaming:
+            if not entry.streaming or (not force and now - entry.last_sent_s < fresh):
                 continue
             state = entry.state
             frame = state.frame
@@ -342,6 +344,7 @@ class Fleet:
                 t_ms, sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, mask, *pos, *vel, 0.0, 0.0, 0.0, yaw, 0.0
             )
             entry.conn.send(msg, entry.addr)
+            entry.last_sent_s = now
             entry.stream.sent += 1
             sent += 1
         self.stats.tx_setpoints += sent
@@ -479,6 +482,10 @@ class Fleet:
     # ---- external control ---------------------------------------------------------------
     def set_setpoint(self, sysid: int, setpoint: Setpoint) -> None:
         self._entry(sysid).stream.setpoint = setpoint
+
+    def send_setpoints(self) -> None:
+        """Send every streaming vehicle's setpoint now; the periodic stream then skips them."""
+        self._stream(force=True)
 
     def stream(self, sysid: int, on: bool = True) -> None:
         self._entry(sysid).streaming = on

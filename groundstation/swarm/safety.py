@@ -80,8 +80,13 @@ def apply(
     input_age_s: float = 0.0,
     leader_ok: bool = True,
     obstacles: np.ndarray | None = None,
+    obstacle_keep_m: np.ndarray | None = None,
 ) -> tuple[np.ndarray, SafetyReport]:
-    """Safe velocity commands ``(N, 3)`` (ENU) for commanded ``cmd``; ``pos``/``vel`` are telemetry."""
+    """Safe velocity commands ``(N, 3)`` (ENU) for commanded ``cmd``; ``pos``/``vel`` are telemetry.
+
+    ``obstacles`` are static points (lost vehicles' last positions, the nearest points of walls
+    and gate frames); each keeps ``obstacle_keep_m`` (default min_separation_m) of clearance.
+    """
     report = SafetyReport()
     n = pos.shape[0]
     out = np.array(cmd, dtype=float)
@@ -107,13 +112,16 @@ def apply(
     touched = np.zeros(n, dtype=bool)
     others = pos if obstacles is None or len(obstacles) == 0 else np.vstack([pos, obstacles])
     m = others.shape[0]
+    keep_of = np.full(m, limits.min_separation_m)
+    if m > n and obstacle_keep_m is not None:
+        keep_of[n:] = obstacle_keep_m
     if m >= 2:
-        d_keep = limits.min_separation_m + limits.margin_m
-        reach = d_keep + 2 * limits.max_speed_mps * limits.horizon_s
+        reach = float(keep_of.max()) + limits.margin_m + 2 * limits.max_speed_mps * limits.horizon_s
         pairs = cKDTree(others).query_pairs(reach, output_type="ndarray")
         pairs = pairs[pairs[:, 0] < n] if len(pairs) else pairs
         if len(pairs):
             i, j = pairs[:, 0], pairs[:, 1]
+            d_keep = np.where(j >= n, keep_of[j], limits.min_separation_m) + limits.margin_m
             r = others[j] - others[i]
             dist = np.linalg.norm(r, axis=1)
             report.closest_m = float(dist.min())

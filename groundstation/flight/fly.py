@@ -1,0 +1,241 @@
+"""``gs fly --headless``: start (or connect to) the vehicles, take off, fly, land, report.
+
+With ``--sitl N`` the bundled simulator runs in its own process on free loopback ports with
+the course as its world, so its collision ground truth can be set beside gs's own count.
+The report is JSON with stable keys (``format: gs-flight-report``, ``version: 1``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+import numpy as np
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def _free_udp_block(count: int) -> int:
+    import random
+    import socket
+
+    for _ in range(200):
+        base = random.randrange(20000, 60000 - count)
+        try:
+            socks = []
+            for k in range(count):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise OSError("no free block of UDP ports")
+
+
+async def fly(args: argparse.Namespace) -> dict[str, Any]:
+    from groundstation.course.course import GateProgress, collision_monitor, load_course
+    from groundstation.flight.loop import SwarmLoop
+    from groundstation.flight.pilots import CoursePilot
+    from groundstation.link.fleet import Fleet, FleetConfig
+    from groundstation.link.frames import Geodetic
+
+    course = load_course(args.course) if args.course else None
+    sitl_proc = None
+    summary_path = None
+    t_start = time.monotonic()
+    if args.sitl:
+        base = _free_udp_block(args.sitl + 1)
+        gcs_port = base + args.sitl
+        summary_path = Path(tempfile.mkdtemp(prefix="gs-fly-")) / "sitl-summary.json"
+        cmd = [sys.executable, "-m", "sitl", "--drones", str(args.sitl), "--autopilot", args.autopilot,
+               "--speed", str(args.sitl_speed), "--gcs-port", str(gcs_port), "--api-base-port", str(base),
+               "--gcs-local-base", "0", "--api-local-base", "0", "--quiet", "--summary", str(summary_path)]  # fmt: skip
+        if course is not None:
+            cmd += ["--world", str(course.path)]
+        sitl_proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        connections: tuple[str, ...] = (f"udpin:127.0.0.1:{gcs_port}",)
+        origin = Geodetic(47.397742, 8.545594, 488.0)  # the SITL's default origin
+    else:
+        connections = tuple(args.connect)
+        origin = None
+    cfg = FleetConfig(
+        connections=connections, swarm_origin=origin, tlog=not args.no_tlog, sessions_dir=args.sessions_dir
+    )
+    report: dict[str, Any] = {"format": "gs-flight-report", "version": 1}
+    try:
+        async with Fleet(cfg) as fleet:
+            expected = args.sitl or args.drones
+            ids = await fleet.wait_for_vehicles(expected, 20)
+            altitude = course.start_altitude_m if course else 3.0
+            took = await fleet.each(lambda s: fleet.enter_external_control(s, altitude), ids)
+            failed = {s: o.error for s, o in took.items() if not o.ok}
+            if failed:
+                raise RuntimeError(f"could not take control of {failed}")
+            progress = GateProgress(course) if course else None
+            pilot = CoursePilot(course) if course else None
+            monitor = collision_monitor(course) if course else None
+            loop_holder: list[SwarmLoop] = []
+
+            def source(now: float):  # type: ignore[no-untyped-def]
+                lp = loop_holder[0]
+                if pilot is None:
+                    a = 0.3 * (now - t_fly)
+                    from groundstation.swarm.leader import DofCommand
+
+                    return DofCommand(x=0.4 * math.cos(a), y=0.4 * math.sin(a), t_s=now)
+                return pilot.command(lp.commander.target, lp.commander.spread, now)
+
+            loop = SwarmLoop(fleet, ids, source, course)
+            loop_holder.append(loop)
+            t_fly = fleet.now()
+            collisions: list[Any] = []
+            gate_times: list[float] = []
+
+            def done() -> bool:
+                snaps = [fleet.snapshot(s) for s in ids]
+                pos = np.array([s.pos_enu_m for s in snaps], dtype=float)
+                vel = np.array([s.vel_enu_mps for s in snaps], dtype=float)
+                if monitor is not None:
+                    collisions.extend(monitor.check(fleet.now() - t_fly, pos, vel))
+                if progress is not None:
+                    if progress.update(pos.mean(axis=0), fleet.now() - t_fly):
+                        gate_times.append(fleet.now() - t_fly)
+                    return progress.completed
+                return fleet.now() - t_fly >= (args.duration or 30.0)
+
+            await loop.run(done, timeout_s=args.timeout)
+            flight_s = fleet.now() - t_fly
+            for s in ids:
+                fleet.stream(s, False)
+            landed = await fleet.each(fleet.land, ids)
+            try:
+                await fleet.wait_until(lambda: all(not fleet.snapshot(s).armed or fleet.snapshot(s).landed_state == "on_ground"
+                                                   for s in ids), 60, "landed")  # fmt: skip
+            except TimeoutError:
+                pass
+            # Landed vehicles still armed (auto-disarm pending) are disarmed by the operator.
+            await fleet.each(fleet.disarm, [s for s in ids if fleet.snapshot(s).armed
+                                            and fleet.snapshot(s).landed_state == "on_ground"])  # fmt: skip
+            await asyncio.sleep(1.0)
+            rates = {s: fleet.vehicles[s].stream.sent for s in ids}
+            snaps = {s: fleet.snapshot(s) for s in ids}
+            lost_events = {s: sum(1 for a in fleet.alerts if a.sysid == s and "link lost" in a.text) for s in ids}
+            jitter = np.array(loop.stats.jitter_s) * 1000
+            latency = np.array(loop.stats.latency_s) * 1000
+            spread = (
+                np.array(loop.stats.spread_samples[len(loop.stats.spread_samples) // 2 :])
+                if loop.stats.spread_samples
+                else np.zeros((0, 2))
+            )
+            report.update({
+                "duration_s": round(time.monotonic() - t_start, 2),
+                "flight_s": round(flight_s, 2),
+                "vehicles": [
+                    {"sysid": s, "role": "leader" if s == ids[0] else "follower",
+                     "setpoint_rate_hz": round(rates[s] / max(flight_s, 1e-9), 1),
+                     "link_lost_events": lost_events[s], "final_mode": snaps[s].mode,
+                     "armed_at_end": snaps[s].armed, "landed": landed[s].ok}
+                    for s in ids
+                ],
+                "course": None if course is None else {
+                    "name": course.name, "completed": bool(progress and progress.completed),
+                    "time_s": round(gate_times[-1], 2) if progress and progress.completed else None,
+                    "gates": [{"index": k, "passed": k < len(gate_times),
+                               "time_s": round(gate_times[k], 2) if k < len(gate_times) else None}
+                              for k in range(len(course.gates))],
+                },
+                "collisions": {
+                    "total": len({(c.kind, c.vehicle, c.other) for c in collisions if c.kind != "drone"})
+                    + len(collisions_drone(collisions)),
+                    "drone_drone": len(collisions_drone(collisions)),
+                    "drone_obstacle": sum(1 for c in collisions if c.kind == "obstacle"),
+                    "hard_landing": 0,
+                },
+                "min_separation_m": round(loop.stats.min_separation_m, 3),
+                "spread": {
+                    "commanded_m": round(float(spread[:, 0].mean()), 3) if len(spread) else None,
+                    "achieved_m": round(float(spread[:, 1].mean()), 3) if len(spread) else None,
+                },
+                "loop": {"rate_hz": round(loop.stats.ticks / max(flight_s, 1e-9), 2),
+                         "jitter_p99_ms": round(float(np.percentile(jitter, 99)), 3) if len(jitter) else None,
+                         "holds": loop.stats.holds},
+                "latency_ms": {"p50": round(float(np.percentile(latency, 50)), 3) if len(latency) else None,
+                               "p99": round(float(np.percentile(latency, 99)), 3) if len(latency) else None},
+            })  # fmt: skip
+    finally:
+        if sitl_proc is not None:
+            sitl_proc.terminate()
+            try:
+                sitl_proc.wait(15)
+            except subprocess.TimeoutExpired:
+                sitl_proc.kill()
+    if summary_path is not None and summary_path.exists():
+        truth = json.loads(summary_path.read_text())["collisions"]
+        report["sitl_collisions"] = {"total": truth["total"] - truth["drone"], "drone_drone": truth["drone"],
+                                     "drone_obstacle": truth["obstacle"], "hard_landing": truth["hard_landing"]}  # fmt: skip
+    return report
+
+
+def collisions_drone(collisions: list[Any]) -> set[tuple[int, int]]:
+    return {tuple(sorted((c.vehicle, int(c.other)))) for c in collisions if c.kind == "drone"}  # type: ignore[misc]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = _Parser(prog="gs fly", description="Fly the swarm: headless course flights with a report.")
+    p.add_argument("--headless", action="store_true", help="no TUI (the only mode so far)")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--sitl", type=int, metavar="N", help="start the bundled SITL with N drones")
+    src.add_argument("--connect", action="append", metavar="URL", help="fly real endpoints (repeatable)")
+    p.add_argument("--drones", type=int, default=0, help="with --connect: how many vehicles to wait for")
+    p.add_argument("--autopilot", default="px4", help="with --sitl: px4, ardupilot or a comma list")
+    p.add_argument("--sitl-speed", type=float, default=1.0, help="with --sitl: simulation speed factor")
+    p.add_argument("--course", default="gates4", help="course name or YAML file (default gates4); '' for none")
+    p.add_argument("--pilot", choices=["auto"], default="auto", help="who issues the DoF commands")
+    p.add_argument("--duration", type=float, help="with no course: fly a pattern this long (s)")
+    p.add_argument("--timeout", type=float, default=240.0, help="give up the course after this long (s)")
+    p.add_argument("--report", type=Path, help="write the flight report (JSON) here")
+    p.add_argument("--force", action="store_true", help="overwrite an existing report")
+    p.add_argument("--no-tlog", action="store_true")
+    p.add_argument("--sessions-dir", type=Path)
+    args = p.parse_args(argv)
+    if not args.headless:
+        p.error("only --headless flights exist so far (the TUI comes with gs demo)")
+    if args.sitl is not None and not 1 <= args.sitl <= 254:
+        p.error(f"argument --sitl: expected 1..254 drones, got {args.sitl}")
+    if args.connect and args.drones < 1:
+        p.error("argument --drones: with --connect, say how many vehicles to fly")
+    if args.report is not None and args.report.exists() and not args.force:
+        p.error(f"argument --report: {args.report} exists (use --force to overwrite)")
+    from sitl.errors import ConfigError
+
+    try:
+        report = asyncio.run(fly(args))
+    except ConfigError as exc:
+        p.error(str(exc))
+    except (RuntimeError, TimeoutError) as exc:
+        sys.stderr.write(f"gs fly: error: {exc}\n")
+        return 1
+    text = json.dumps(report, indent=2)
+    if args.report is not None:
+        from sitl.runner import write_json_atomic
+
+        write_json_atomic(args.report, report)
+    sys.stdout.write(text + "\n")
+    return 0

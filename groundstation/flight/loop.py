@@ -1,0 +1,165 @@
+"""The control loop: a fixed-rate tick on absolute deadlines, on the asyncio loop.
+
+Each tick takes the newest operator sample, moves the leader's reference, computes the
+followers' Reynolds velocities from what each could sense, passes every command through the
+safety layer and hands the setpoints to the link, which sends them at once. It measures its
+own rate, jitter, and the latency from an input sample's timestamp to its setpoints' send.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from groundstation.course.course import Course
+from groundstation.link.fleet import Fleet
+from groundstation.link.streamer import Setpoint
+from groundstation.swarm import reynolds, safety
+from groundstation.swarm.leader import DofCommand, LeaderCommander, LeaderConfig
+from groundstation.swarm.spread import SpreadController, mean_spacing_m
+
+DRONE_RADIUS_M = 0.35
+
+
+@dataclass
+class LoopStats:
+    ticks: int = 0
+    jitter_s: list[float] = field(default_factory=list)
+    latency_s: list[float] = field(default_factory=list)
+    holds: int = 0
+    min_separation_m: float = float("inf")
+    spread_samples: list[tuple[float, float]] = field(default_factory=list)  # (commanded, achieved)
+
+
+class SwarmLoop:
+    def __init__(
+        self,
+        fleet: Fleet,
+        sysids: list[int],
+        source: Callable[[float], DofCommand | None],
+        course: Course | None = None,
+        rate_hz: float = 50.0,
+        rules: reynolds.ReynoldsParams | None = None,
+        limits: safety.SafetyLimits | None = None,
+        leader_config: LeaderConfig | None = None,
+    ) -> None:
+        self.fleet = fleet
+        self.sysids = list(sysids)
+        self.leader = self.sysids[0]
+        self.source = source
+        self.course = course
+        self.dt = 1.0 / rate_hz
+        self.rules = rules or reynolds.ReynoldsParams(k_coh=0.4, k_sep=1.2, k_ali=0.6, k_mig=0.25,
+                                                      max_speed_mps=3.0, max_accel_mps2=2.5)  # fmt: skip
+        self.limits = limits or safety.SafetyLimits()
+        self.spread_ctl = SpreadController(self.rules.k_coh)
+        pos = self._positions()[0]
+        self.commander = LeaderCommander(leader_config or LeaderConfig(), pos[0])
+        self.prev_cmd = np.zeros((len(self.sysids), 3))
+        self.stats = LoopStats()
+        self.running = False
+        self.last_report: safety.SafetyReport | None = None
+        boxes = course.world.all_boxes() if course else []
+        self._box_c = np.array([b.center_enu_m for b in boxes]).reshape(-1, 3)
+        self._box_h = np.array([b.size_m for b in boxes]).reshape(-1, 3) / 2
+        spheres = course.world.spheres if course else ()
+        self._sph_c = np.array([s.center_enu_m for s in spheres]).reshape(-1, 3)
+        self._sph_r = np.array([s.radius_m for s in spheres])
+
+    def _positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        snaps = [self.fleet.snapshot(s) for s in self.sysids]
+        pos = np.array([s.pos_enu_m if s.pos_enu_m is not None else (np.nan,) * 3 for s in snaps], dtype=float)
+        vel = np.array([s.vel_enu_mps if s.vel_enu_mps is not None else (0.0,) * 3 for s in snaps], dtype=float)
+        lost = np.array([s.lost for s in snaps])
+        return pos, vel, lost
+
+    def _static_obstacles(self, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Nearest points of gate frames and boxes (axis-aligned here) and sphere surfaces."""
+        pts, keep = [], []
+        if len(self._box_c):
+            closest = np.clip(pos[:, None, :], self._box_c - self._box_h, self._box_c + self._box_h)
+            d = np.linalg.norm(closest - pos[:, None, :], axis=2)
+            near = d < 6.0
+            pts.append(closest[near])
+            keep.append(np.full(int(near.sum()), DRONE_RADIUS_M + 0.3))
+        if len(self._sph_c):
+            rel = pos[:, None, :] - self._sph_c
+            dist = np.maximum(np.linalg.norm(rel, axis=2), 1e-6)
+            surface = self._sph_c + rel / dist[..., None] * self._sph_r[None, :, None]
+            near = dist - self._sph_r < 6.0
+            pts.append(surface[near])
+            keep.append(np.full(int(near.sum()), DRONE_RADIUS_M + 0.3))
+        if not pts:
+            return np.zeros((0, 3)), np.zeros(0)
+        return np.vstack(pts), np.concatenate(keep)
+
+    def tick(self, now: float) -> None:
+        pos, vel, lost = self._positions()
+        if np.isnan(pos).any():
+            return
+        sample = self.source(now)
+        age = now - sample.t_s if sample is not None else float("inf")
+        leader_ok = not lost[0]
+        if sample is not None and age <= self.limits.deadman_s and leader_ok:
+            ref = self.commander.update(sample, self.dt)
+        else:
+            self.commander.hold_at(pos[0])
+            ref = self.commander.update(DofCommand(t_s=now), 0.0)
+            self.stats.holds += 1
+        cmd = np.zeros_like(pos)
+        # Leader: P on the reference plus its velocity feed-forward.
+        lead = ref.vel_enu_mps + 1.0 * (ref.pos_enu_m - pos[0])
+        cmd[0] = lead
+        # Followers: Reynolds from what they sense; the leader counts as a neighbour.
+        alive = ~lost
+        k_sep = self.spread_ctl.k_sep(ref.spread_m, int(alive.sum()))
+        acc, _ = reynolds.accelerations(pos[alive], vel[alive], self.rules, leader=0, k_sep=k_sep)
+        follower_cmd = reynolds.velocity_commands(self.prev_cmd[alive], acc, self.dt, self.rules)
+        idx = np.nonzero(alive)[0]
+        cmd[idx[1:]] = follower_cmd[1:]
+        achieved = mean_spacing_m(pos[alive])
+        self.spread_ctl.update(ref.spread_m, achieved, self.dt)
+        self.stats.spread_samples.append((ref.spread_m, achieved))
+        # Safety: lost vehicles' last positions and the course are obstacles.
+        obs, keep = self._static_obstacles(pos[alive])
+        if lost.any():
+            obs = np.vstack([obs, pos[lost]])
+            keep = np.concatenate([keep, np.full(int(lost.sum()), self.limits.min_separation_m)])
+        safe, self.last_report = safety.apply(pos[alive], vel[alive], cmd[alive], self.prev_cmd[alive], self.dt, self.limits,
+                                    input_age_s=age, leader_ok=leader_ok, obstacles=obs, obstacle_keep_m=keep)  # fmt: skip
+        self.prev_cmd[alive] = safe
+        self.prev_cmd[lost] = 0.0
+        if len(pos[alive]) > 1:
+            from scipy.spatial.distance import pdist
+
+            self.stats.min_separation_m = min(self.stats.min_separation_m, float(pdist(pos[alive]).min()))
+        made = self.fleet.now()
+        for k, sysid in enumerate(self.sysids):
+            if alive[k]:
+                v = tuple(float(x) for x in self.prev_cmd[k])
+                self.fleet.set_setpoint(sysid, Setpoint("velocity", vel_enu_mps=v, made_s=made))  # type: ignore[arg-type]
+        self.fleet.send_setpoints()
+        if sample is not None:
+            self.stats.latency_s.append(time.monotonic() - sample.t_s)
+
+    async def run(self, until: Callable[[], bool], timeout_s: float) -> None:
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        k = 0
+        self.running = True
+        try:
+            while not until() and loop.time() - t0 < timeout_s:
+                k += 1
+                deadline = t0 + k * self.dt
+                delay = deadline - loop.time()
+                if delay > 0:
+                    await asyncio.sleep(delay)
+                self.stats.jitter_s.append(max(0.0, loop.time() - deadline))
+                self.stats.ticks += 1
+                self.tick(self.fleet.now())
+        finally:
+            self.running = False
