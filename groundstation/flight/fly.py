@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import math
 import subprocess
@@ -50,11 +51,12 @@ def _free_udp_block(count: int) -> int:
 
 
 async def fly(args: argparse.Namespace) -> dict[str, Any]:
-    from groundstation.course.course import GateProgress, collision_monitor, load_course
+    from groundstation.course.course import GateProgress, collision_monitor, gate_frame, load_course
     from groundstation.flight.loop import SwarmLoop
     from groundstation.flight.pilots import CoursePilot
     from groundstation.link.fleet import Fleet, FleetConfig
     from groundstation.link.frames import Geodetic
+    from groundstation.swarm.leader import DofCommand
 
     course = load_course(args.course) if args.course else None
     sitl_proc = None
@@ -93,31 +95,38 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             monitor = collision_monitor(course) if course else None
             loop_holder: list[SwarmLoop] = []
 
-            def source(now: float):  # type: ignore[no-untyped-def]
+            def source(now: float) -> DofCommand:
                 lp = loop_holder[0]
                 if pilot is None:
                     a = 0.3 * (now - t_fly)
-                    from groundstation.swarm.leader import DofCommand
-
                     return DofCommand(x=0.4 * math.cos(a), y=0.4 * math.sin(a), t_s=now)
                 return pilot.command(lp.commander.target, lp.commander.spread, now)
 
-            loop = SwarmLoop(fleet, ids, source, course)
+            loop = SwarmLoop(fleet, ids, source, course, limits=course_limits(course, fleet, ids))
             loop_holder.append(loop)
             t_fly = fleet.now()
             collisions: list[Any] = []
             gate_times: list[float] = []
 
-            def done() -> bool:
+            def watch() -> np.ndarray:
                 snaps = [fleet.snapshot(s) for s in ids]
                 pos = np.array([s.pos_enu_m for s in snaps], dtype=float)
                 vel = np.array([s.vel_enu_mps for s in snaps], dtype=float)
-                if monitor is not None:
+                if monitor is not None and not np.isnan(pos).any():
                     collisions.extend(monitor.check(fleet.now() - t_fly, pos, vel))
-                if progress is not None:
+                return pos
+
+            def done() -> bool:
+                pos = watch()
+                if progress is not None and course is not None:
                     if progress.update(pos.mean(axis=0), fleet.now() - t_fly):
                         gate_times.append(fleet.now() - t_fly)
-                    return progress.completed
+                    if not progress.completed:
+                        return False
+                    # Land only once every vehicle is well clear of the last gate.
+                    last = course.gates[-1]
+                    _, through = gate_frame(last)
+                    return bool(((pos - np.array(last.center_enu_m)) @ through).min() > 3.0)
                 return fleet.now() - t_fly >= (args.duration or 30.0)
 
             await loop.run(done, timeout_s=args.timeout)
@@ -125,11 +134,13 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             for s in ids:
                 fleet.stream(s, False)
             landed = await fleet.each(fleet.land, ids)
-            try:
-                await fleet.wait_until(lambda: all(not fleet.snapshot(s).armed or fleet.snapshot(s).landed_state == "on_ground"
-                                                   for s in ids), 60, "landed")  # fmt: skip
-            except TimeoutError:
-                pass
+
+            def down() -> bool:
+                watch()  # keep counting contacts while they descend
+                return all(not fleet.snapshot(s).armed or fleet.snapshot(s).landed_state == "on_ground" for s in ids)
+
+            with contextlib.suppress(TimeoutError):
+                await fleet.wait_until(down, 60, "landed")
             # Landed vehicles still armed (auto-disarm pending) are disarmed by the operator.
             await fleet.each(fleet.disarm, [s for s in ids if fleet.snapshot(s).armed
                                             and fleet.snapshot(s).landed_state == "on_ground"])  # fmt: skip
@@ -188,13 +199,35 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                 sitl_proc.kill()
     if summary_path is not None and summary_path.exists():
         truth = json.loads(summary_path.read_text())["collisions"]
-        report["sitl_collisions"] = {"total": truth["total"] - truth["drone"], "drone_drone": truth["drone"],
-                                     "drone_obstacle": truth["obstacle"], "hard_landing": truth["hard_landing"]}  # fmt: skip
+        report["sitl_collisions"] = {
+            "total": truth["total"] - truth["drone"],  # drone-drone events are listed once per vehicle
+            "drone_drone": truth["drone"],
+            "drone_obstacle": truth["obstacle"],
+            "hard_landing": truth["hard_landing"],
+        }
     return report
 
 
+def course_limits(course: Any, fleet: Any, ids: list[int]) -> Any:
+    """A geofence around the homes and the course with 15 m to spare; ceiling above the gates."""
+    from groundstation.swarm.safety import SafetyLimits
+
+    pts = [np.array(fleet.snapshot(s).pos_enu_m) for s in ids]
+    if course is not None:
+        for gate in course.gates:
+            c = np.array(gate.center_enu_m)
+            pts.append(c + np.array([0.0, 0.0, gate.height_m / 2]))
+    arr = np.array(pts)
+    lo, hi = arr.min(axis=0) - 15.0, arr.max(axis=0) + 15.0
+    ceiling = float(arr[:, 2].max() + 5.0)
+    return SafetyLimits(fence_min_enu_m=(float(lo[0]), float(lo[1]), 0.0),
+                        fence_max_enu_m=(float(hi[0]), float(hi[1]), ceiling + 5.0),
+                        altitude_floor_m=1.0, altitude_ceiling_m=ceiling)  # fmt: skip
+
+
 def collisions_drone(collisions: list[Any]) -> set[tuple[int, int]]:
-    return {tuple(sorted((c.vehicle, int(c.other)))) for c in collisions if c.kind == "drone"}  # type: ignore[misc]
+    pairs = {(min(c.vehicle, int(c.other)), max(c.vehicle, int(c.other))) for c in collisions if c.kind == "drone"}
+    return pairs
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -53,8 +53,10 @@ class SwarmLoop:
         self.source = source
         self.course = course
         self.dt = 1.0 / rate_hz
+        # Planar rules: followers spread out horizontally and hold the leader's altitude, so the
+        # swarm never stacks vehicles above one another (downwash, and landing on each other).
         self.rules = rules or reynolds.ReynoldsParams(k_coh=0.4, k_sep=1.2, k_ali=0.6, k_mig=0.25,
-                                                      max_speed_mps=3.0, max_accel_mps2=2.5)  # fmt: skip
+                                                      max_speed_mps=3.0, max_accel_mps2=2.5, planar=True)  # fmt: skip
         self.limits = limits or safety.SafetyLimits()
         self.spread_ctl = SpreadController(self.rules.k_coh)
         pos = self._positions()[0]
@@ -121,6 +123,8 @@ class SwarmLoop:
         follower_cmd = reynolds.velocity_commands(self.prev_cmd[alive], acc, self.dt, self.rules)
         idx = np.nonzero(alive)[0]
         cmd[idx[1:]] = follower_cmd[1:]
+        if self.rules.planar:
+            cmd[idx[1:], 2] = 1.0 * (ref.pos_enu_m[2] - pos[idx[1:], 2]) + ref.vel_enu_mps[2]
         achieved = mean_spacing_m(pos[alive])
         self.spread_ctl.update(ref.spread_m, achieved, self.dt)
         self.stats.spread_samples.append((ref.spread_m, achieved))
@@ -129,8 +133,10 @@ class SwarmLoop:
         if lost.any():
             obs = np.vstack([obs, pos[lost]])
             keep = np.concatenate([keep, np.full(int(lost.sum()), self.limits.min_separation_m)])
-        safe, self.last_report = safety.apply(pos[alive], vel[alive], cmd[alive], self.prev_cmd[alive], self.dt, self.limits,
-                                    input_age_s=age, leader_ok=leader_ok, obstacles=obs, obstacle_keep_m=keep)  # fmt: skip
+        safe, self.last_report = safety.apply(
+            pos[alive], vel[alive], cmd[alive], self.prev_cmd[alive], self.dt, self.limits,
+            input_age_s=age, leader_ok=leader_ok, obstacles=obs, obstacle_keep_m=keep,
+        )  # fmt: skip
         self.prev_cmd[alive] = safe
         self.prev_cmd[lost] = 0.0
         if len(pos[alive]) > 1:

@@ -21,7 +21,7 @@ class CoursePilot:
         self.split_spread_m = split_spread_m
         self.waypoints: list[tuple[np.ndarray, float]] = []
         spheres = [np.array(s.center_enu_m) for s in course.world.spheres]
-        for gate in course.gates:
+        for k, gate in enumerate(course.gates):
             centre = np.array(gate.center_enu_m)
             across, through = gate_frame(gate)
             blocked = any(np.linalg.norm(c - centre) < min(gate.width_m, gate.height_m) / 2 for c in spheres)
@@ -29,7 +29,8 @@ class CoursePilot:
             aim = centre + across * (gate.width_m / 4 if blocked else 0.0)
             spread = self.split_spread_m if blocked else self.spread_m
             self.waypoints.append((aim - through * lead_m, spread))
-            self.waypoints.append((aim + through * lead_m, spread))
+            beyond = lead_m * (3.0 if k == len(course.gates) - 1 else 1.0)  # clear the last gate well
+            self.waypoints.append((aim + through * beyond, spread))
         self.index = 0
 
     def command(self, reference_enu: np.ndarray, spread_now_m: float, t_s: float) -> DofCommand:

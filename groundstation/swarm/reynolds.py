@@ -36,6 +36,7 @@ class ReynoldsParams:
     fov_deg: float | None = None
     max_speed_mps: float = 3.0
     max_accel_mps2: float = 3.0
+    planar: bool = False  # rules in the horizontal plane only (no stacking above one another)
 
     def __post_init__(self) -> None:
         for name in ("k_coh", "k_sep", "k_ali", "k_mig"):
@@ -67,14 +68,18 @@ def accelerations(
     safe = np.where(mask, nb, 0)
     r = pos[safe] - pos[:, None, :]  # (N, K, 3): r_ij = p_j - p_i
     r = np.where(mask[..., None], r, 0.0)
+    if params.planar:
+        r[..., 2] = 0.0
     dist = np.linalg.norm(r, axis=2)
     unit = np.where((dist > EPS_M)[..., None], r / np.maximum(dist, EPS_M)[..., None], 0.0)
     dv = np.where(mask[..., None], vel[safe] - vel[:, None, :], 0.0)
+    if params.planar:
+        dv[..., 2] = 0.0
     inv = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0)[:, None]
     ksep = params.k_sep if k_sep is None else np.broadcast_to(np.asarray(k_sep, dtype=float), (n,))[:, None]
     acc = params.k_coh * r.sum(axis=1) * inv - ksep * unit.sum(axis=1) * inv + params.k_ali * dv.sum(axis=1) * inv
     if leader is not None and params.k_mig > 0:
-        acc += params.k_mig * (pos[leader] - pos)
+        acc += params.k_mig * (pos[leader] - pos) * ([1.0, 1.0, 0.0] if params.planar else 1.0)
     if leader is not None:
         acc[leader] = 0.0
     return acc, nb
