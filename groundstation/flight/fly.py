@@ -22,6 +22,8 @@ from typing import Any, NoReturn
 
 import numpy as np
 
+HARD_LANDING_MPS = 3.0  # the default airframe's hard_landing_speed
+
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
@@ -108,12 +110,24 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             collisions: list[Any] = []
             gate_times: list[float] = []
 
+            hard_landings: list[int] = []
+            sink_mps = {s: 0.0 for s in ids}
+            was_airborne = {s: True for s in ids}
+
             def watch() -> np.ndarray:
                 snaps = [fleet.snapshot(s) for s in ids]
                 pos = np.array([s.pos_enu_m for s in snaps], dtype=float)
                 vel = np.array([s.vel_enu_mps for s in snaps], dtype=float)
                 if monitor is not None and not np.isnan(pos).any():
                     collisions.extend(monitor.check(fleet.now() - t_fly, pos, vel))
+                for snap, v in zip(snaps, vel, strict=True):
+                    # A touchdown faster than the airframe's hard-landing speed, from telemetry.
+                    touchdown = was_airborne[snap.sysid] and snap.landed_state == "on_ground"
+                    if touchdown and sink_mps[snap.sysid] > HARD_LANDING_MPS:
+                        hard_landings.append(snap.sysid)
+                    was_airborne[snap.sysid] = snap.landed_state != "on_ground"
+                    if was_airborne[snap.sysid]:
+                        sink_mps[snap.sysid] = max(0.0, -float(v[2]))
                 return pos
 
             def done() -> bool:
@@ -173,11 +187,12 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                               for k in range(len(course.gates))],
                 },
                 "collisions": {
-                    "total": len({(c.kind, c.vehicle, c.other) for c in collisions if c.kind != "drone"})
-                    + len(collisions_drone(collisions)),
+                    "total": sum(1 for c in collisions if c.kind == "obstacle")
+                    + len(collisions_drone(collisions))
+                    + len(hard_landings),
                     "drone_drone": len(collisions_drone(collisions)),
                     "drone_obstacle": sum(1 for c in collisions if c.kind == "obstacle"),
-                    "hard_landing": 0,
+                    "hard_landing": len(hard_landings),
                 },
                 "min_separation_m": round(loop.stats.min_separation_m, 3),
                 "spread": {

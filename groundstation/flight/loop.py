@@ -23,6 +23,7 @@ from groundstation.swarm.leader import DofCommand, LeaderCommander, LeaderConfig
 from groundstation.swarm.spread import SpreadController, mean_spacing_m
 
 DRONE_RADIUS_M = 0.35
+LEASH_M = 3.0  # furthest the leader's reference may run ahead of the leader
 
 
 @dataclass
@@ -112,6 +113,13 @@ class SwarmLoop:
             self.commander.hold_at(pos[0])
             ref = self.commander.update(DofCommand(t_s=now), 0.0)
             self.stats.holds += 1
+        # Leash: a velocity-mode reference must not run away while the safety layer (a fence, an
+        # obstacle) holds the leader back, or the swarm would lurch when released.
+        gap = self.commander.target - pos[0]
+        dist = float(np.linalg.norm(gap))
+        if dist > LEASH_M:
+            self.commander.target = pos[0] + gap * (LEASH_M / dist)
+            ref = type(ref)(self.commander.target.copy(), ref.vel_enu_mps, ref.spread_m)
         cmd = np.zeros_like(pos)
         # Leader: P on the reference plus its velocity feed-forward.
         lead = ref.vel_enu_mps + 1.0 * (ref.pos_enu_m - pos[0])

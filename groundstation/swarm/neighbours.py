@@ -22,11 +22,25 @@ def neighbour_sets(
     if n < 2:
         return np.full((n, 0), -1, dtype=np.int64)
     tree = cKDTree(pos)
-    k = n if k_nearest is None else min(k_nearest + 1, n)
-    dist, idx = tree.query(pos, k=k, distance_upper_bound=radius_m)
-    dist = np.atleast_2d(dist).reshape(n, -1)
-    idx = np.atleast_2d(idx).reshape(n, -1)
-    valid = np.isfinite(dist) & (idx != np.arange(n)[:, None]) & (idx < n)
+    if k_nearest is not None:
+        dist, idx = tree.query(pos, k=min(k_nearest + 1, n), distance_upper_bound=radius_m)
+        dist = np.asarray(dist).reshape(n, -1)
+        idx = np.asarray(idx).reshape(n, -1)
+        valid = np.isfinite(dist) & (idx != np.arange(n)[:, None]) & (idx < n)
+    else:
+        # All pairs within the radius, then a padded (N, K) table, without a Python loop.
+        pairs = tree.query_pairs(radius_m, output_type="ndarray")
+        rows = np.concatenate([pairs[:, 0], pairs[:, 1]])
+        cols = np.concatenate([pairs[:, 1], pairs[:, 0]])
+        order = np.argsort(rows, kind="stable")
+        rows, cols = rows[order], cols[order]
+        counts = np.bincount(rows, minlength=n)
+        k = int(counts.max()) if len(rows) else 0
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        slot = np.arange(len(rows)) - starts[rows]
+        idx = np.full((n, k), n, dtype=np.int64)
+        idx[rows, slot] = cols
+        valid = idx < n
     if fov_deg is not None and heading is not None and fov_deg < 360.0:
         rel = pos[np.where(valid, idx, 0)] - pos[:, None, :]
         h = heading / np.maximum(np.linalg.norm(heading, axis=1, keepdims=True), 1e-9)

@@ -65,8 +65,9 @@ def _bound_box(
     out = cmd.copy()
     out = np.where(over_hi & (out > 0), 0.0, out)
     out = np.where(under_lo & (out < 0), 0.0, out)
-    out = np.where(pos > hi, -limits.push_gain_per_s * (pos - hi), out)
-    out = np.where(pos < lo, limits.push_gain_per_s * (lo - pos), out)
+    # Outside already: come back at least at the push speed (faster if so commanded).
+    out = np.where(pos > hi, np.minimum(out, -limits.push_gain_per_s * (pos - hi)), out)
+    out = np.where(pos < lo, np.maximum(out, limits.push_gain_per_s * (lo - pos)), out)
     return out
 
 
@@ -116,7 +117,11 @@ def apply(
     if m > n and obstacle_keep_m is not None:
         keep_of[n:] = obstacle_keep_m
     if m >= 2:
-        reach = float(keep_of.max()) + limits.margin_m + 2 * limits.max_speed_mps * limits.horizon_s
+        # No pair can close faster than twice the fastest vehicle (by command or by motion).
+        fastest = min(
+            limits.max_speed_mps, float(max(np.linalg.norm(out, axis=1).max(), np.linalg.norm(vel, axis=1).max()))
+        )
+        reach = float(keep_of.max()) + limits.margin_m + 2 * fastest * (limits.horizon_s + limits.response_s)
         pairs = cKDTree(others).query_pairs(reach, output_type="ndarray")
         pairs = pairs[pairs[:, 0] < n] if len(pairs) else pairs
         if len(pairs):
@@ -133,10 +138,16 @@ def apply(
             room = np.maximum(dist - d_keep - np.maximum(closing_now, 0.0) * limits.response_s, 0.0)
             allowed = np.minimum(np.sqrt(2 * limits.max_accel_mps2 * room), room / limits.horizon_s * 2)
             too_close = dist < d_keep
+            # Pairs that no command within the speed limit could bring too close drop out here.
+            live = too_close | (allowed < 2 * fastest)
+            if not live.all():
+                i, j, d_keep, dist, unit, allowed, too_close = (
+                    a[live] for a in (i, j, d_keep, dist, unit, allowed, too_close)
+                )
             push = np.where(too_close, limits.push_gain_per_s * (d_keep - dist), 0.0)
             static_j = j >= n  # an obstacle does not move: agent i takes the whole correction
             share_i = np.where(static_j, 1.0, 0.5)[:, None]
-            acted = np.zeros(len(pairs), dtype=bool)
+            acted = np.zeros(len(i), dtype=bool)
             # A few Gauss-Seidel passes: one vehicle's correction can close it on a third.
             for _ in range(8):
                 other_vel = np.vstack([out, np.zeros((m - n, 3))])
@@ -148,9 +159,11 @@ def apply(
                     break
                 acted |= now
                 fix = excess[:, None] * unit
-                delta = np.zeros((m, 3))
-                np.add.at(delta, i, -fix * share_i)
-                np.add.at(delta, j, fix * (1 - share_i))
+                delta = np.empty((m, 3))
+                for axis in range(3):  # bincount sums per vehicle far faster than np.add.at
+                    delta[:, axis] = np.bincount(i, -fix[:, axis] * share_i[:, 0], minlength=m) + np.bincount(
+                        j, fix[:, axis] * (1 - share_i[:, 0]), minlength=m
+                    )
                 out = out + delta[:n]
             report.separation += int(acted.sum())
             touched[i[acted]] = True
@@ -164,7 +177,8 @@ def apply(
     step = out - prev_cmd
     step_norm = np.linalg.norm(step, axis=1)
     max_step = limits.max_accel_mps2 * dt
-    jerky = (step_norm > max_step) & ~touched  # separation corrections are never slowed down
+    # Separation corrections and a hold (stop now) are never slowed down by the ramp.
+    jerky = (step_norm > max_step) & ~touched & (not report.held)
     if jerky.any():
         report.accel += int(jerky.sum())
         out[jerky] = prev_cmd[jerky] + step[jerky] * (max_step / step_norm[jerky])[:, None]

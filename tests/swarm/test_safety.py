@@ -77,8 +77,7 @@ def test_deadman_and_leader_loss_hold_the_swarm():
     cmd = np.array([[2.0, 0, 0], [2.0, 0, 0]])
     safe, rep = apply(pos, cmd, cmd, cmd, DT, limits, input_age_s=0.6)
     assert rep.held.startswith("operator input")
-    # From 2 m/s the command steps down at the acceleration limit toward zero.
-    assert np.linalg.norm(safe, axis=1) == pytest.approx(2.0 - 3.0 * DT)
+    np.testing.assert_allclose(safe, 0.0)  # a hold stops at once, not at the ramp
     _, rep = apply(pos, cmd, cmd, cmd, DT, limits, leader_ok=False)
     assert rep.held == "leader telemetry lost"
     _, _, _, trace = _fly(pos, lambda p, t: np.full((2, 3), 2.0) * [1, 0, 0], limits, 1.0, input_age_s=1.0)
