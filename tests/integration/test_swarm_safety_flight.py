@@ -71,7 +71,8 @@ async def test_stale_input_holds_the_swarm_and_the_fence_stops_it(capsys: pytest
             stopped = fleet.now() - t_stop
             with capsys.disabled():
                 print(
-                    f"\n  dead-man: hold {t_hold - t_stop:.2f} s after the last sample, all < 0.2 m/s after {stopped:.2f} s"
+                    f"\n  dead-man: hold {t_hold - t_stop:.2f} s after the last sample, "
+                    f"all < 0.2 m/s after {stopped:.2f} s"
                 )
             task.cancel()
 
