@@ -2,20 +2,14 @@
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from collections import Counter, defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import NoReturn
 
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(2)
+from groundstation.cliutil import OneLineParser
 
 
 @dataclass
@@ -92,7 +86,7 @@ def render(s: LogSummary) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = _Parser(prog="gs replay", description="Play back a session tlog (headless: a summary).")
+    p = OneLineParser(prog="gs replay", description="Play back a session tlog (headless: a summary).")
     p.add_argument("tlog", type=Path, help="a .tlog file written by gs (or MAVProxy, QGroundControl)")
     args = p.parse_args(argv)
     if not args.tlog.is_file():

@@ -2,21 +2,16 @@
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import sys
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, NoReturn
+from typing import TYPE_CHECKING
+
+from groundstation.cliutil import OneLineParser
 
 if TYPE_CHECKING:
     from groundstation.link.fleet import FleetConfig
     from groundstation.link.telemetry import VehicleSnapshot
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(2)
 
 
 def _fmt(v: float | None, spec: str = ".1f") -> str:
@@ -59,7 +54,7 @@ async def _run(config: FleetConfig, seconds: float) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     from groundstation.link.config import ConfigError, add_link_arguments, fleet_config
 
-    p = _Parser(prog="gs status", description="Discover vehicles and print their state.")
+    p = OneLineParser(prog="gs status", description="Discover vehicles and print their state.")
     add_link_arguments(p)
     p.add_argument("--seconds", type=float, default=3.0, help="how long to listen (default 3)")
     args = p.parse_args(argv)

@@ -6,13 +6,8 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NoReturn
 
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(2)
+from groundstation.cliutil import OneLineParser
 
 
 def _sizes(text: str) -> tuple[int, ...]:
@@ -26,7 +21,7 @@ def _sizes(text: str) -> tuple[int, ...]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = _Parser(prog="gs bench", description="Benchmarks with figures (median and spread over repeats).")
+    p = OneLineParser(prog="gs bench", description="Benchmarks with figures (median and spread over repeats).")
     p.add_argument("which", choices=["sitl", "link", "control"], help="what to benchmark")
     p.add_argument("--sizes", type=_sizes, default=None, help="fleet sizes, e.g. 1,4,16,64,256")
     p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run (default 10)")

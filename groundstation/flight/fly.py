@@ -18,17 +18,13 @@ import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
 import numpy as np
 
+from groundstation.cliutil import OneLineParser
+
 HARD_LANDING_MPS = 3.0  # the default airframe's hard_landing_speed
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(2)
 
 
 def _free_udp_block(count: int) -> int:
@@ -246,7 +242,7 @@ def collisions_drone(collisions: list[Any]) -> set[tuple[int, int]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = _Parser(prog="gs fly", description="Fly the swarm: headless course flights with a report.")
+    p = OneLineParser(prog="gs fly", description="Fly the swarm: headless course flights with a report.")
     p.add_argument("--headless", action="store_true", help="no TUI (the only mode so far)")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--sitl", type=int, metavar="N", help="start the bundled SITL with N drones")
