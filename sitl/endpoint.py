@@ -58,6 +58,14 @@ DATA_STREAMS = {
 }
 
 
+def _decode(
+    msg: mavlink.MAVLink_message, xyz: tuple[float, float, float]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
+    """The components of a SET_POSITION_TARGET_* message that its type_mask does not ignore."""
+    return decode_typemask(msg.type_mask, xyz, (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz), msg.yaw,
+                           msg.yaw_rate)  # fmt: skip
+
+
 @dataclass(frozen=True)
 class Ports:
     """Where the vehicles send (targets) and bind (local), like PX4 multi-vehicle SITL."""
@@ -285,14 +293,7 @@ class Fleet:
         self._count_setpoint(v)
         try:
             v.check_local_frame(msg.coordinate_frame)
-            pos, vel, acc, yaw, yawrate = decode_typemask(
-                msg.type_mask,
-                (msg.x, msg.y, msg.z),
-                (msg.vx, msg.vy, msg.vz),
-                (msg.afx, msg.afy, msg.afz),
-                msg.yaw,
-                msg.yaw_rate,
-            )
+            pos, vel, acc, yaw, yawrate = _decode(msg, (msg.x, msg.y, msg.z))
         except RejectedTarget as exc:
             self._reject(v, str(exc))
             return
@@ -339,14 +340,7 @@ class Fleet:
             self._reject(v, "SET_POSITION_TARGET_GLOBAL_INT invalid coordinate frame")
             return
         try:
-            pos, vel, acc, yaw, yawrate = decode_typemask(
-                msg.type_mask,
-                (msg.lat_int / 1e7, msg.lon_int / 1e7, msg.alt),
-                (msg.vx, msg.vy, msg.vz),
-                (msg.afx, msg.afy, msg.afz),
-                msg.yaw,
-                msg.yaw_rate,
-            )
+            pos, vel, acc, yaw, yawrate = _decode(msg, (msg.lat_int / 1e7, msg.lon_int / 1e7, msg.alt))
         except RejectedTarget as exc:
             self._reject(v, str(exc))
             return

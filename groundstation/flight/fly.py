@@ -111,19 +111,17 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             was_airborne = {s: True for s in ids}
 
             def watch() -> np.ndarray:
-                snaps = [fleet.snapshot(s) for s in ids]
-                pos = np.array([s.pos_enu_m for s in snaps], dtype=float)
-                vel = np.array([s.vel_enu_mps for s in snaps], dtype=float)
+                pos, vel, _ = fleet.kinematics(ids)
                 if monitor is not None and not np.isnan(pos).any():
                     collisions.extend(monitor.check(fleet.now() - t_fly, pos, vel))
-                for snap, v in zip(snaps, vel, strict=True):
+                for sysid, v in zip(ids, vel, strict=True):
                     # A touchdown faster than the airframe's hard-landing speed, from telemetry.
-                    touchdown = was_airborne[snap.sysid] and snap.landed_state == "on_ground"
-                    if touchdown and sink_mps[snap.sysid] > HARD_LANDING_MPS:
-                        hard_landings.append(snap.sysid)
-                    was_airborne[snap.sysid] = snap.landed_state != "on_ground"
-                    if was_airborne[snap.sysid]:
-                        sink_mps[snap.sysid] = max(0.0, -float(v[2]))
+                    on_ground = fleet.vehicles[sysid].state.landed_state == 1  # MAV_LANDED_STATE_ON_GROUND
+                    if was_airborne[sysid] and on_ground and sink_mps[sysid] > HARD_LANDING_MPS:
+                        hard_landings.append(sysid)
+                    was_airborne[sysid] = not on_ground
+                    if not on_ground:
+                        sink_mps[sysid] = max(0.0, -float(v[2]))
                 return pos
 
             def done() -> bool:

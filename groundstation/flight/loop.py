@@ -14,6 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial.distance import pdist
 
 from groundstation.course.course import Course
 from groundstation.link.fleet import Fleet
@@ -74,11 +75,7 @@ class SwarmLoop:
         self._sph_r = np.array([s.radius_m for s in spheres])
 
     def _positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        snaps = [self.fleet.snapshot(s) for s in self.sysids]
-        pos = np.array([s.pos_enu_m if s.pos_enu_m is not None else (np.nan,) * 3 for s in snaps], dtype=float)
-        vel = np.array([s.vel_enu_mps if s.vel_enu_mps is not None else (0.0,) * 3 for s in snaps], dtype=float)
-        lost = np.array([s.lost for s in snaps])
-        return pos, vel, lost
+        return self.fleet.kinematics(self.sysids)
 
     def _static_obstacles(self, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest points of gate frames and boxes (axis-aligned here) and sphere surfaces."""
@@ -148,8 +145,6 @@ class SwarmLoop:
         self.prev_cmd[alive] = safe
         self.prev_cmd[lost] = 0.0
         if len(pos[alive]) > 1:
-            from scipy.spatial.distance import pdist
-
             self.stats.min_separation_m = min(self.stats.min_separation_m, float(pdist(pos[alive]).min()))
         made = self.fleet.now()
         for k, sysid in enumerate(self.sysids):

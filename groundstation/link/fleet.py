@@ -358,6 +358,23 @@ class Fleet:
         now = self.now()
         return [e.state.snapshot(now) for _, e in sorted(self.vehicles.items())]
 
+    def kinematics(self, sysids: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Shared-ENU positions and velocities (NaN where unknown) and lost flags, as arrays.
+
+        What a control tick needs, without building a full snapshot per vehicle.
+        """
+        n = len(sysids)
+        pos = np.full((n, 3), np.nan)
+        vel = np.zeros((n, 3))
+        lost = np.zeros(n, dtype=bool)
+        for k, sysid in enumerate(sysids):
+            s = self._entry(sysid).state
+            lost[k] = s.lost
+            if s.frame is not None and s.local_ned is not None and s.local_vel is not None:
+                pos[k] = s.frame.ned_to_enu(s.local_ned)
+                vel[k] = s.frame.vec_ned_to_enu(s.local_vel)
+        return pos, vel, lost
+
     def sysids(self) -> list[int]:
         return sorted(self.vehicles)
 

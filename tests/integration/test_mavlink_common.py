@@ -173,7 +173,7 @@ def test_integer_parameter_encoding_per_flavour(any_flavour: Gcs):
     g.step(0.1)
     (echo,) = g.messages("PARAM_VALUE", 1, since=t0)
     assert g.vehicle(1).params[name] == 2
-    assert echo.param_value == pytest.approx(wire, abs=0, rel=0) or echo.param_value == wire
+    assert struct.pack("<f", echo.param_value) == struct.pack("<f", wire)  # the same bits back
 
 
 def test_mission_request_list_answers_empty_count_with_same_type(any_flavour: Gcs):
