@@ -1,0 +1,1 @@
+"""Personalised calibration: the imitation schedule, the fit, profiles and the runtime mapping."""

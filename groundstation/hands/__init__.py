@@ -1,0 +1,1 @@
+"""Operator hands: the frame type, the kinematic features, recordings and input sources."""
