@@ -72,11 +72,7 @@ class Profile:
             "created": self.created,
             "recording": self.recording,
             "method": self.method,
-            "filter": {
-                "min_cutoff_hz": self.filter.min_cutoff_hz,
-                "beta": self.filter.beta,
-                "d_cutoff_hz": self.filter.d_cutoff_hz,
-            },  # fmt: skip
+            "filter": dataclasses.asdict(self.filter),
             "meta": self.meta,
             "dofs": {d: _model_dict(self.dofs[d]) for d in DOFS},
         }
