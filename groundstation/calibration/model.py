@@ -43,9 +43,9 @@ class DofModel:
         """Position mode: (n, k) raw variables -> (n,) DoF value."""
         return self.intercept + ((x - self.mean) / self.std) @ self.weights
 
-    def velocity(self, x: np.ndarray) -> np.ndarray:
+    def velocity(self, x: np.ndarray, neutral: np.ndarray | None = None) -> np.ndarray:
         """Velocity mode: (n, k) raw base variables -> (n,) DoF rate."""
-        dev = x - self.neutral
+        dev = x - (self.neutral if neutral is None else neutral)
         if self.deadband is not None:
             dev = np.sign(dev) * np.maximum(np.abs(dev) - self.deadband, 0.0)
         return (dev / self.std) @ self.weights

@@ -18,6 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from scipy.signal import lfilter
 from scipy.spatial.transform import Rotation
 
 from groundstation.calibration.schedule import DOF_INDEX, Schedule
@@ -74,7 +75,8 @@ class Subject:
     tremor_mm: float = 0.8
     noise_mm: float = 1.5
     noise_deg: float = 1.0
-    drift_mm_per_sqrt_s: float = 4.0  # random walk of an idle hand
+    drift_mm_per_sqrt_s: float = 4.0  # posture drift of an idle hand (Ornstein-Uhlenbeck intensity)
+    drift_tau_s: float = 20.0  # how long the drift takes to come back
     crosstalk: float = 0.1  # fraction of a palm motion that leaks into the next sensor axis
     saturation_mm: float = 170.0  # the edge of the tracking volume, from the rest pose
     dropout_per_s: float = 0.05  # chance per second that a hand is lost for dropout_s
@@ -121,11 +123,9 @@ class SyntheticOperator:
         angles = {h: np.tile(np.array(s.posture_deg) * [mirror[h], 1, mirror[h]], (n, 1)) for h in HANDS}
         closure = {h: np.full(n, REST_CLOSURE) for h in HANDS}
         used = {h for st in s.strategies.values() for h in st.hands}
-        dt = np.diff(t, prepend=t[0] if n else 0.0)
         for h in HANDS:
             scale = 1.0 if h not in used else 0.3
-            steps = rng.normal(size=(n, 3)) * np.sqrt(np.maximum(dt, 0.0))[:, None]
-            palm[h] += scale * s.drift_mm_per_sqrt_s * np.cumsum(steps, axis=0)
+            palm[h] += scale * self._drift(t)
         for dof, st in s.strategies.items():
             k = DOF_INDEX[dof]
             factor = (1.0 + rng.normal(scale=s.repeat_spread, size=n_seg))[segment]
@@ -167,6 +167,18 @@ class SyntheticOperator:
             track.tips_mm[h][present] = tips[present]
             track.confidence[h][present] = rng.uniform(0.85, 1.0, size=int(present.sum()))
         return track
+
+    def _drift(self, t: np.ndarray) -> np.ndarray:
+        """(n, 3) posture drift: an Ornstein-Uhlenbeck wander around the rest pose (a resting
+        hand creeps away and back, but stays within reach), intensity drift_mm_per_sqrt_s."""
+        s, n = self.subject, len(t)
+        if n < 2 or s.drift_mm_per_sqrt_s <= 0:
+            return np.zeros((n, 3))
+        dt = float(t[-1] - t[0]) / (n - 1)
+        a = np.exp(-dt / s.drift_tau_s)
+        sd = s.drift_mm_per_sqrt_s * np.sqrt((1 - a**2) * s.drift_tau_s / 2)
+        start = self.rng.normal(scale=s.drift_mm_per_sqrt_s * np.sqrt(s.drift_tau_s / 2), size=(1, 3))
+        return lfilter([1.0], [1.0, -a], self.rng.normal(scale=sd, size=(n, 3)), axis=0, zi=start * a)[0]
 
     def _presence(self, t: np.ndarray) -> np.ndarray:
         s = self.subject
@@ -256,7 +268,7 @@ NUISANCE = {
     "mild": {},
     "hard": {
         "lag_s": 0.45, "tremor_mm": 1.5, "noise_mm": 3.0, "noise_deg": 2.0, "drift_mm_per_sqrt_s": 8.0,
-        "crosstalk": 0.25, "dropout_per_s": 0.15, "dropout_s": 0.4, "repeat_spread": 0.2,
+        "crosstalk": 0.25, "dropout_per_s": 0.15, "dropout_s": 0.4, "repeat_spread": 0.12,
         "posture_deg": (5.0, 15.0, -5.0),
     },
 }  # fmt: skip

@@ -1,0 +1,242 @@
+"""The runtime mapping: live hand frames through a fitted profile to DoF commands.
+
+A position DoF gives the DoF's value (its target); a velocity DoF gives its rate, exactly as it
+was trained (see :mod:`groundstation.calibration.model`). The hand variables a profile uses are
+smoothed by a One-Euro filter first (Casiez, Roussel & Vogel, "1€ Filter", CHI 2012): a
+low-pass whose cutoff rises with speed, so a still hand is steady and a moving one lags little.
+
+A DoF whose variables are not all tracked in a frame, or that the profile marks untrusted, gives
+no value: the caller holds it (stale input means hold, never repeat the last command).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from groundstation.calibration.profile import Profile
+from groundstation.hands.features import FEATURE_INDEX, features
+from groundstation.hands.frame import HandFrame, HandTrack
+from groundstation.hands.recording import Recording
+from groundstation.swarm.leader import DofAxis, DofCommand, LeaderConfig
+
+DOFS = ("x", "y", "z", "s")
+
+
+class OneEuro:
+    """Vectorised One-Euro filter over k channels; a NaN sample resets its channel."""
+
+    def __init__(self, k: int, min_cutoff_hz: float, beta: float, d_cutoff_hz: float) -> None:
+        self.min_cutoff, self.beta, self.d_cutoff = min_cutoff_hz, beta, d_cutoff_hz
+        self.x = np.full(k, np.nan)
+        self.dx = np.zeros(k)
+        self.t: float | None = None
+
+    @staticmethod
+    def _alpha(cutoff: np.ndarray | float, dt: float) -> np.ndarray:
+        tau = 1.0 / (2 * math.pi * np.asarray(cutoff))
+        return 1.0 / (1.0 + tau / dt)
+
+    def __call__(self, t_s: float, x: np.ndarray) -> np.ndarray:
+        dt = (t_s - self.t) if self.t is not None else 0.0
+        self.t = t_s
+        fresh = np.isnan(self.x) | np.isnan(x)
+        if dt <= 0:
+            self.x = np.where(fresh, x, self.x)
+            self.dx = np.where(fresh, 0.0, self.dx)
+            return self.x.copy()
+        dx = (x - self.x) / dt
+        self.dx = self.dx + self._alpha(self.d_cutoff, dt) * (dx - self.dx)
+        cutoff = self.min_cutoff + self.beta * np.abs(self.dx)
+        smoothed = self.x + self._alpha(cutoff, dt) * (x - self.x)
+        self.x = np.where(fresh, x, smoothed)
+        self.dx = np.where(fresh, 0.0, self.dx)
+        return self.x.copy()
+
+
+@dataclass(frozen=True)
+class DofOutput:
+    t_s: float
+    value: dict[str, float | None]  # position DoFs: the DoF's value; velocity DoFs: its rate
+    tracked: bool  # every trusted DoF had its variables
+
+
+class ProfileMapper:
+    def __init__(self, profile: Profile, smooth: bool = True) -> None:
+        self.profile = profile
+        self.models = {d: m for d, m in profile.dofs.items() if m.trusted and m.features}
+        self.columns = sorted({FEATURE_INDEX[f] for m in self.models.values() for f in m.base_features})
+        self._pos = {d: [self.columns.index(FEATURE_INDEX[f]) for f in m.base_features] for d, m in self.models.items()}
+        self._offset = {d: 0.0 for d in self.models}  # position DoFs: re-centring of the value
+        self._neutral = {d: m.neutral.copy() for d, m in self.models.items()}
+        f = profile.filter
+        self.filter = OneEuro(len(self.columns), f.min_cutoff_hz, f.beta, f.d_cutoff_hz) if smooth else None
+
+    def _outputs(self, xs: np.ndarray) -> dict[str, np.ndarray]:
+        """(n, k) filtered variables -> per DoF (n,) values or rates (NaN where untracked)."""
+        out = {}
+        for dof, m in self.models.items():
+            x = xs[:, self._pos[dof]]
+            if m.mode == "position":
+                out[dof] = m.position(x) - self._offset[dof]
+            else:
+                out[dof] = m.velocity(x, self._neutral[dof])
+        return out
+
+    def tare(self, rest_frames: list[HandFrame] | Recording) -> bool:
+        """Re-centre on the operator's pose while the swarm is at rest: from then on that pose
+        means "rest" (position DoFs) and "no motion" (velocity DoFs). Returns False, changing
+        nothing, when the frames do not track every variable the profile uses."""
+        track = rest_frames.track if isinstance(rest_frames, Recording) else HandTrack.from_frames(rest_frames)
+        if len(track) == 0:
+            return False
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            pose = np.nanmedian(features(track)[:, self.columns], axis=0)
+        if not np.isfinite(pose).all():
+            return False
+        for dof, m in self.models.items():
+            x = pose[self._pos[dof]]
+            if m.mode == "position":
+                self._offset[dof] = float(m.position(x[None, :])[0]) - m.rest
+            else:
+                self._neutral[dof] = x.copy()
+        return True
+
+    def update(self, frame: HandFrame) -> DofOutput:
+        x = features(HandTrack.from_frames([frame]))[0, self.columns]
+        if self.filter is not None:
+            x = self.filter(frame.t_s, x)
+        outs = self._outputs(x[None, :])
+        value: dict[str, float | None] = {d: None for d in DOFS}
+        for d, v in outs.items():
+            value[d] = None if not np.isfinite(v[0]) else float(v[0])
+        tracked = all(value[d] is not None for d in self.models)
+        return DofOutput(frame.t_s, value, tracked)
+
+    def command(self, out: DofOutput) -> DofCommand | None:
+        """Normalised DoF command for :class:`LeaderCommander` (scaled by :meth:`leader_config`),
+        or None when nothing is tracked (the caller's dead-man then holds the swarm)."""
+        if not any(v is not None for v in out.value.values()):
+            return None
+        v = {}
+        for d in DOFS:
+            m = self.models.get(d)
+            val = out.value[d]
+            if m is None or val is None:
+                # Untracked or untrusted: a position DoF stays at rest, a velocity DoF stops.
+                v[d] = 0.0
+            elif m.mode == "position":
+                v[d] = (val - m.rest) / m.range
+            else:
+                v[d] = val / m.rate
+        return DofCommand(v["x"], v["y"], v["z"], v["s"], t_s=out.t_s)
+
+    def leader_config(self, **overrides: object) -> LeaderConfig:
+        """Leader DoF axes with the profile's modes, scaled so that a command of 1 is the largest
+        displacement (position) or rate (velocity) shown during calibration."""
+        axes = {}
+        for d, name in zip(DOFS, ("x", "y", "z", "spread"), strict=True):
+            m = self.profile.dofs[d]
+            axes[name] = DofAxis(m.mode, m.range if m.mode == "position" else m.rate)
+        return LeaderConfig(**axes, **overrides)  # type: ignore[arg-type]
+
+    def batch(self, rec: Recording) -> dict[str, np.ndarray]:
+        """The mapping over a whole recording, frame by frame through the filter."""
+        X = features(rec.track)[:, self.columns]
+        if self.filter is not None:
+            X = np.vstack([self.filter(float(t), x) for t, x in zip(rec.track.t_s, X, strict=True)]) if len(X) else X
+        return self._outputs(X)
+
+
+def lead_in(rec: Recording, min_s: float = 0.5) -> Recording | None:
+    """The frames before the first maneuver (the swarm at rest), if there are ``min_s`` of them."""
+    if not rec.maneuvers or len(rec) == 0:
+        return None
+    t = rec.track.t_s
+    first = min(m.start_s for m in rec.maneuvers)
+    rows = np.nonzero(t < first)[0]
+    if len(rows) == 0 or t[rows[-1]] - t[0] < min_s:
+        return None
+    track = HandTrack.empty(len(rows))
+    track.t_s[:] = t[rows]
+    for h in track.present:
+        track.present[h][:] = rec.track.present[h][rows]
+        track.palm_mm[h][:] = rec.track.palm_mm[h][rows]
+        track.quat_wxyz[h][:] = rec.track.quat_wxyz[h][rows]
+        track.tips_mm[h][:] = rec.track.tips_mm[h][rows]
+    return Recording(track, rec.target[rows], [], rec.source)
+
+
+def predict_positions(profile: Profile, rec: Recording, smooth: bool = True, tare: bool = True) -> np.ndarray:
+    """(n, 4) the DoF positions the profile commands over ``rec``.
+
+    Position DoFs give their value (held through untracked frames); velocity DoFs integrate
+    their rate from the target at each maneuver's start (0 through untracked frames), which is
+    how ``gs profile evaluate`` compares a velocity DoF with the target it was shown. With
+    ``tare``, the mapping is first re-centred on the recording's lead-in (when it has one), as
+    a flight re-centres on the operator's pose before take-off.
+    """
+    mapper = ProfileMapper(profile, smooth)
+    rest = lead_in(rec) if tare else None
+    if rest is not None:
+        mapper.tare(rest)
+    outs = mapper.batch(rec)
+    t = rec.track.t_s
+    n = len(t)
+    pred = np.tile([profile.dofs[d].rest for d in DOFS], (n, 1)).astype(float)
+    segment = np.full(n, -1)
+    for k, man in enumerate(rec.maneuvers):
+        segment[(t >= man.start_s) & (t < man.end_s)] = k
+    for j, d in enumerate(DOFS):
+        if d not in outs:
+            continue
+        v = outs[d]
+        if profile.dofs[d].mode == "position":
+            ok = np.isfinite(v)
+            if ok.any():
+                idx = np.maximum.accumulate(np.where(ok, np.arange(n), 0))
+                pred[:, j] = np.where(ok[idx], v[idx], profile.dofs[d].rest)
+            continue
+        rate = np.nan_to_num(v, nan=0.0)
+        dt = np.diff(t, prepend=t[0]) if n else np.zeros(0)
+        for k in range(len(rec.maneuvers)):
+            rows = np.nonzero(segment == k)[0]
+            if len(rows) == 0:
+                continue
+            start = rec.target[rows[0], j]
+            step = np.concatenate([[0.0], (rate[rows][1:] + rate[rows][:-1]) / 2 * dt[rows][1:]])
+            pred[rows, j] = (start if np.isfinite(start) else profile.dofs[d].rest) + np.cumsum(step)
+    return pred
+
+
+def evaluate(profile: Profile, rec: Recording) -> dict[str, dict[str, float | str | bool]]:
+    """Per DoF: R^2 between the recording's target and the profile's output position over the
+    maneuver frames, with the target delayed by the profile's reaction lag (``r2``) and as
+    recorded (``r2_raw``)."""
+    pred = predict_positions(profile, rec)
+    t = rec.track.t_s
+    inside = np.zeros(len(t), dtype=bool)
+    for man in rec.maneuvers:
+        inside |= (t >= man.start_s) & (t < man.end_s)
+    result: dict[str, dict[str, float | str | bool]] = {}
+    for j, d in enumerate(DOFS):
+        m = profile.dofs[d]
+        y = rec.target[:, j]
+        lagged = np.interp(t - m.lag_s, t, y) if len(t) else y
+        ok = inside & np.isfinite(y)
+        result[d] = {
+            "mode": m.mode,
+            "trusted": m.trusted,
+            "r2": _r2(lagged[ok], pred[ok, j]),
+            "r2_raw": _r2(y[ok], pred[ok, j]),
+        }
+    return result
+
+
+def _r2(y: np.ndarray, p: np.ndarray) -> float:
+    ss = float(np.sum((y - y.mean()) ** 2)) if len(y) else 0.0
+    return 1.0 - float(np.sum((y - p) ** 2)) / ss if ss > 0 else float("nan")
