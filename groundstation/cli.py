@@ -8,11 +8,13 @@ from collections.abc import Sequence
 USAGE = """usage: gs <command> [options]
 
 commands:
-  fly      fly the swarm (headless course flights with a report)
-  sitl     run the bundled multi-vehicle MAVLink simulator
-  status   connect, discover the fleet and print every vehicle's state
-  replay   play back a session tlog (a summary, headless)
-  bench    run benchmarks and print figures (gs bench sitl|link)
+  calibrate  learn an operator's hand-to-swarm mapping (a profile) from an imitation session
+  profile    list, show and evaluate operator profiles
+  fly        fly the swarm (headless course flights with a report)
+  sitl       run the bundled multi-vehicle MAVLink simulator
+  status     connect, discover the fleet and print every vehicle's state
+  replay     play back a session tlog (a summary, headless)
+  bench      run benchmarks and print figures (gs bench sitl|link|control|calibration)
 
 Run 'gs <command> --help' for a command's options.
 """
@@ -33,6 +35,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         from sitl.cli import main as sitl_main
 
         return sitl_main(rest, prog="gs sitl")
+    if command == "calibrate":
+        from groundstation.calibration.cli import main as calibrate_main
+
+        return calibrate_main(rest)
+    if command == "profile":
+        from groundstation.calibration.profile_cli import main as profile_main
+
+        return profile_main(rest)
     if command == "fly":
         from groundstation.flight.fly import main as fly_main
 

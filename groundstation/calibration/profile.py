@@ -247,6 +247,7 @@ def save_profile(profile: Profile, path: str | Path, force: bool = False) -> Pat
     text = yaml.safe_dump(profile.to_dict(), sort_keys=False, default_flow_style=None, width=100)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
+        os.chmod(tmp, 0o644)
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             f.write(f"# gs operator profile: {profile.name} (see the profile contract for the keys)\n")
             f.write(text)

@@ -52,14 +52,16 @@ def _min_jerk_rate(u: np.ndarray) -> np.ndarray:
 class Schedule:
     """Maneuvers on the session clock and the swarm reference ``[x, y, z, s]`` they show."""
 
-    def __init__(self, order: tuple[str, ...] = DEFAULT_ORDER, config: ScheduleConfig | None = None) -> None:
+    def __init__(self, order: tuple[str, ...] = DEFAULT_ORDER, config: ScheduleConfig | None = None,
+                 start_s: float = 0.0) -> None:  # fmt: skip
         unknown = [m for m in order if m not in MANEUVERS]
         if unknown:
             raise ValueError(f"unknown maneuver {unknown[0]!r}: expected one of {', '.join(MANEUVERS)}")
         self.config = cfg = config or ScheduleConfig()
         self.order = tuple(order)
         self.maneuvers: list[Maneuver] = []
-        t = cfg.lead_in_s
+        self.start_s = start_s
+        t = start_s + cfg.lead_in_s
         for name in self.order:
             dof, _ = MANEUVERS[name]
             self.maneuvers.append(Maneuver(name, dof, t, t + cfg.maneuver_s))

@@ -277,7 +277,7 @@ def _refuse_existing(path: Path, force: bool) -> None:
 
 def write_recording(path: str | Path, rec: Recording, force: bool = False) -> Path:
     """Write ``rec`` atomically (``NAME.partial``, fsync, rename); refuse to overwrite without ``force``."""
-    writer = RecordingWriter(path, rec.source, rec.maneuvers, rec.meta, force=force, flush_every=1 << 30)
+    writer = RecordingWriter(path, rec.source, rec.maneuvers, rec.meta, force=force, flush_every=1 << 30, suffix=".tmp")
     try:
         for i in range(len(rec)):
             tgt = rec.target[i]
@@ -298,11 +298,11 @@ class RecordingWriter:
     """
 
     def __init__(self, path: str | Path, source: str, maneuvers: list[Maneuver], meta: dict[str, Any],
-                 force: bool = False, flush_every: int = 30) -> None:  # fmt: skip
+                 force: bool = False, flush_every: int = 30, suffix: str = ".partial") -> None:  # fmt: skip
         self.path = Path(path)
         _refuse_existing(self.path, force)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.partial = self.path.with_name(self.path.name + ".partial")
+        self.partial = self.path.with_name(self.path.name + suffix)
         self._raw = open(self.partial, "wb")  # noqa: SIM115 - closed by close() or abort()
         self._gz = gzip.GzipFile(fileobj=self._raw, mode="wb", mtime=0) if self.path.name.endswith(".gz") else None
         self._out: IO[bytes] = self._gz if self._gz is not None else self._raw  # type: ignore[assignment]

@@ -1,0 +1,204 @@
+"""``gs calibrate``: the imitation session, the fit, and the profile it saves."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import math
+import sys
+from collections.abc import Mapping, Sequence
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import TYPE_CHECKING, TextIO
+
+from groundstation.cliutil import OneLineParser
+
+if TYPE_CHECKING:
+    from groundstation.calibration.model import DofModel
+    from groundstation.calibration.schedule import Schedule
+    from groundstation.calibration.session import SessionSource
+    from groundstation.hands.recording import Recording
+
+SOURCES = "synthetic[:PRESET]"
+
+
+def _speed(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (v == 0 or 0.1 <= v <= 1000):
+        raise argparse.ArgumentTypeError(f"expected 0 (as fast as possible) or 0.1..1000, got {text!r}")
+    return v
+
+
+def parser() -> OneLineParser:
+    p = OneLineParser(prog="gs calibrate", description=(
+        "Learn an operator's personal hand-to-swarm mapping: the swarm shows eight maneuvers, the operator moves "
+        "as if in control, gs records, fits one mapping per DoF and saves the profile and the recording."))  # fmt: skip
+    p.add_argument("--profile", required=True, help="operator name: saves PROFILES_DIR/NAME.yaml")
+    p.add_argument("--input", default="synthetic", help=f"hand source: {SOURCES} (default synthetic:common)")
+    p.add_argument("--from-recording", type=Path, metavar="FILE", help="refit from a recording instead of a session")
+    p.add_argument(
+        "--method",
+        choices=["default", "paper"],
+        default="default",
+        help="default (cross-validated, lag-aware) or paper (the reference paper's literal pipeline)",
+    )
+    p.add_argument(
+        "--profiles-dir", help="where profiles live (default ./profiles if it exists, else the user data dir)"
+    )
+    p.add_argument("--recordings-dir", help="where session recordings go (default: beside the profiles dir)")
+    p.add_argument("--headless", action="store_true", help="text progress only (the calibration screen is the TUI's)")
+    p.add_argument("--speed", type=_speed, default=1.0, help="session clock rate for synthetic input (0 = no waiting)")
+    p.add_argument(
+        "--nuisance", choices=["mild", "hard"], default="mild", help="synthetic operator's tracking nuisances"
+    )
+    p.add_argument("--seed", type=int, default=0, help="synthetic operator's seed")
+    p.add_argument("--order", help="maneuver order, comma-separated (default right,left,up,down,forward,back,...)")
+    p.add_argument(
+        "--repeat-untrusted",
+        type=int,
+        default=1,
+        metavar="N",
+        help="repeat the maneuvers of a DoF without a trustworthy mapping up to N times (default 1)",
+    )
+    p.add_argument("--force", action="store_true", help="overwrite an existing profile")
+    return p
+
+
+def _source(spec: str, nuisance: str, seed: int) -> SessionSource:
+    from groundstation.calibration.session import SyntheticSource
+    from groundstation.hands.sources.synthetic import PRESETS, preset
+
+    kind, _, arg = spec.partition(":")
+    if kind == "synthetic":
+        name = arg or "common"
+        if name not in PRESETS:
+            raise ValueError(f"--input synthetic:{name}: unknown subject (expected one of {', '.join(PRESETS)})")
+        return SyntheticSource(preset(name, nuisance), seed)
+    raise ValueError(f"--input {spec!r}: not available here (available: {SOURCES}; live hand trackers are "
+                     "separate input sources)")  # fmt: skip
+
+
+def result_table(models: Mapping[str, DofModel]) -> str:
+    rows = []
+    for dof in ("x", "y", "z", "s"):
+        m = models[dof]
+        q = m.quality.get("r2_cv", m.quality.get("r2_fit", math.nan))
+        feats = ", ".join(m.features) or "-"
+        status = "ok" if m.trusted else "UNTRUSTED"
+        rows.append(f"  {dof}  {m.mode:9s} {q:6.2f}  {m.lag_s:4.2f} s  {status:9s}  {feats}")
+        rows += [f"       ! {w}" for w in m.warnings]
+    return "  DoF mode      R²(cv)  lag     status     features (ranked)\n" + "\n".join(rows)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = parser()
+    args = p.parse_args(argv)
+    from groundstation.calibration import profile as prof
+    from groundstation.calibration.fit import fit
+    from groundstation.calibration.schedule import DEFAULT_ORDER, MANEUVERS, Schedule
+    from groundstation.hands.recording import FileExistsRefused, RecordingError, read_recording
+
+    try:
+        name = prof.check_name(args.profile)
+    except prof.ProfileError as e:
+        p.error(str(e))
+    pdir = prof.profiles_dir(args.profiles_dir)
+    target = pdir / f"{name}.yaml"
+    if target.exists() and not args.force:
+        p.error(f"{target}: exists (use --force to overwrite)")
+    if args.repeat_untrusted < 0 or args.repeat_untrusted > 5:
+        p.error(f"argument --repeat-untrusted: expected 0..5, got {args.repeat_untrusted}")
+    out = sys.stdout
+    if args.from_recording is not None:
+        try:
+            rec = read_recording(args.from_recording)
+            models = fit(rec, args.method)
+        except (RecordingError, ValueError) as e:
+            p.error(str(e))
+        rec_path = args.from_recording
+    else:
+        order = tuple(args.order.split(",")) if args.order else DEFAULT_ORDER
+        bad = [m for m in order if m not in MANEUVERS]
+        if bad:
+            p.error(f"argument --order: unknown maneuver {bad[0]!r} (expected {', '.join(MANEUVERS)})")
+        try:
+            source = _source(args.input, args.nuisance, args.seed)
+        except ValueError as e:
+            p.error(str(e))
+        rdir = Path(args.recordings_dir) if args.recordings_dir else prof.recordings_dir(pdir)
+        stamp = datetime.now(UTC).strftime("%Y-%m-%dT%H-%M-%S")
+        rec_path = rdir / f"{name}-{stamp}.jsonl.gz"
+        try:
+            rec, models = _run_session(source, Schedule(order), rec_path, name, args, out)
+        except FileExistsRefused as e:
+            p.error(str(e))
+        except KeyboardInterrupt:
+            out.write("\ncalibration cancelled; nothing saved but the partial recording\n")
+            return 130
+        out.write(f"recording: {rec_path} ({len(rec)} frames, {rec.duration_s:.0f} s, {rec.rate_hz:.0f} Hz)\n")
+    out.write(f"fit ({args.method}):\n{result_table(models)}\n")
+    rec_ref = str(rec_path)
+    with contextlib.suppress(ValueError):
+        rec_ref = str(Path(rec_path).resolve().relative_to(pdir.resolve().parent))
+    profile = prof.Profile(name, models, args.method, recording=rec_ref,
+                      meta={"source": rec.source, "frames": len(rec), "rate_hz": round(rec.rate_hz, 2)})  # fmt: skip
+    try:
+        path = prof.save_profile(profile, target, force=args.force)
+    except (FileExistsError, OSError) as e:
+        p.error(str(e))
+    untrusted = [d for d, m in models.items() if not m.trusted]
+    out.write(f"profile: {path}\n")
+    if untrusted:
+        out.write(f"warning: no trustworthy mapping for {', '.join(untrusted)}: those DoFs hold in flight; "
+                  f"recalibrate to fix them\n")  # fmt: skip
+    return 0
+
+
+def _run_session(
+    source: SessionSource, schedule: Schedule, rec_path: Path, name: str, args: argparse.Namespace, out: TextIO
+) -> tuple[Recording, dict[str, DofModel]]:
+    from groundstation.calibration.fit import fit
+    from groundstation.calibration.schedule import MANEUVERS
+    from groundstation.calibration.schedule import Schedule as Sched
+    from groundstation.calibration.session import Progress, Session
+
+    def show(pr: Progress) -> None:
+        if pr.maneuver is None:
+            return
+        bar = "#" * (pr.index + 1) + "." * (pr.total - pr.index - 1)
+        hands = " ".join(f"{h}:{'ok' if h in pr.tracked else '--'}" for h in ("right", "left"))
+        out.write(f"  [{bar}] {pr.index + 1}/{pr.total} {pr.maneuver.name:9s} ({pr.maneuver.dof}) "
+                  f"{pr.remaining_s:5.1f} s left  hands {hands}\n")  # fmt: skip
+        out.flush()
+
+    meta: dict[str, object] = {"subject": name, "tool": "gs calibrate"}
+    session = Session(source, rec_path, meta, force=args.force, speed=args.speed, on_progress=show)
+    total = schedule.duration_s
+    out.write(f"calibration: {len(schedule.maneuvers)} maneuvers, {total:.0f} s; move as if you control the swarm\n")
+    try:
+        session.run(schedule)
+        models = fit(session.recording(), args.method)
+        for _ in range(args.repeat_untrusted):
+            bad = [d for d, m in models.items() if not m.trusted]
+            if not bad or not _agree(f"repeat the maneuvers of {', '.join(bad)}?", args):
+                break
+            again = tuple(m for m in schedule.order if MANEUVERS[m][0] in bad)
+            out.write(f"repeating {', '.join(again)}\n")
+            session.run(Sched(again, schedule.config, start_s=session.end_s))
+            models = fit(session.recording(), args.method)
+    except BaseException:
+        session.abort()
+        raise
+    return session.finish(), models
+
+
+def _agree(question: str, args: argparse.Namespace) -> bool:
+    """Ask on a terminal; without one, follow --repeat-untrusted (the caller's loop bound)."""
+    if not sys.stdin.isatty():
+        sys.stdout.write(f"{question} yes (--repeat-untrusted {args.repeat_untrusted})\n")
+        return True
+    answer = input(f"{question} [Y/n] ").strip().lower()
+    return answer in ("", "y", "yes")

@@ -1,0 +1,125 @@
+"""The imitation session: show the schedule, take the operator's hand frames, record, repeat.
+
+The session clock starts at 0 when the first maneuver's lead-in begins. Each frame is stamped
+with the swarm reference shown at that instant and streamed to ``NAME.partial`` as it arrives
+(a crash keeps everything up to the last flush); at the end the whole recording, including any
+repeated maneuvers, is written atomically under its final name and the partial file removed.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from groundstation.calibration.schedule import Schedule
+from groundstation.hands.frame import HandFrame, HandTrack
+from groundstation.hands.recording import Maneuver, Recording, RecordingWriter, write_recording
+from groundstation.hands.sources.synthetic import Subject, SyntheticOperator
+
+
+class SessionSource(Protocol):
+    """Something that yields hand frames on the session clock while ``schedule`` is shown."""
+
+    name: str
+
+    def session_frames(self, schedule: Schedule) -> Iterator[HandFrame]: ...
+
+
+@dataclass
+class SyntheticSource:
+    """A synthetic operator imitating whatever schedule is shown."""
+
+    subject: Subject
+    seed: int = 0
+    name: str = "synthetic"
+
+    def session_frames(self, schedule: Schedule) -> Iterator[HandFrame]:
+        op = SyntheticOperator(self.subject, self.seed + int(schedule.start_s * 1000))
+        t = schedule.start_s + op.times(schedule.duration_s - schedule.start_s)
+        rest = schedule.rest()
+
+        def intent(tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            pos, vel = schedule.target(tt)
+            return pos - rest, vel
+
+        segment = np.zeros(len(t), dtype=int)
+        for k, m in enumerate(schedule.maneuvers):
+            segment[(t >= m.start_s) & (t < m.end_s + 1.0)] = k + 1
+        track = op.render(t, intent, segment)
+        for i in range(len(t)):
+            yield track.frame(i)
+
+
+@dataclass(frozen=True)
+class Progress:
+    index: int  # maneuver number, 0-based, over the whole session
+    total: int
+    maneuver: Maneuver | None  # None during lead-in and rest
+    t_s: float
+    remaining_s: float  # until the end of this schedule
+    tracked: tuple[str, ...]  # hands tracked in the newest frame
+
+
+class Session:
+    def __init__(self, source: SessionSource, path: Path, meta: dict[str, object], force: bool = False,
+                 speed: float = 1.0, on_progress: Callable[[Progress], None] | None = None) -> None:  # fmt: skip
+        self.source = source
+        self.path = path
+        self.meta = dict(meta)
+        self.force = force
+        self.speed = speed
+        self.on_progress = on_progress
+        self.frames: list[HandFrame] = []
+        self.maneuvers: list[Maneuver] = []
+        self.end_s = 0.0
+        self.writer: RecordingWriter | None = None
+
+    def run(self, schedule: Schedule) -> None:
+        """Show ``schedule`` (starting where the previous one ended) and record the frames."""
+        if self.writer is None:
+            self.writer = RecordingWriter(self.path, self.source.name, list(schedule.maneuvers), self.meta,
+                                          force=self.force)  # fmt: skip
+        self.maneuvers += schedule.maneuvers
+        wall0 = time.monotonic()
+        last_maneuver: Maneuver | None = None
+        total = len(self.maneuvers)
+        for frame in self.source.session_frames(schedule):
+            if self.speed > 0:
+                delay = (frame.t_s - schedule.start_s) / self.speed - (time.monotonic() - wall0)
+                if delay > 0:
+                    time.sleep(delay)
+            pos, _ = schedule.target(frame.t_s)
+            shown = HandFrame(frame.t_s, frame.right, frame.left, tuple(float(v) for v in pos[0]))  # type: ignore[arg-type]
+            self.frames.append(shown)
+            self.writer.add(shown)
+            man = schedule.maneuver_at(frame.t_s)
+            if self.on_progress is not None and man is not last_maneuver:
+                idx = self.maneuvers.index(man) if man is not None else -1
+                tracked = tuple(h for h in ("right", "left") if frame.hand(h) is not None)
+                self.on_progress(Progress(idx, total, man, frame.t_s, schedule.duration_s - frame.t_s, tracked))
+                last_maneuver = man
+        self.end_s = schedule.duration_s
+        self.writer.flush()
+
+    def recording(self) -> Recording:
+        track = HandTrack.from_frames(self.frames)
+        target = np.array([f.target if f.target is not None else (np.nan,) * 4 for f in self.frames], dtype=float)
+        return Recording(track, target.reshape(-1, 4), list(self.maneuvers), self.source.name, self.meta)
+
+    def finish(self) -> Recording:
+        """Write the whole recording under its final name; remove the partial stream."""
+        rec = self.recording()
+        if self.writer is not None:
+            partial = self.writer.abort()
+            write_recording(self.path, rec, force=self.force)
+            partial.unlink(missing_ok=True)
+        return rec
+
+    def abort(self) -> Path | None:
+        """Stop; the partial stream stays on disk for recovery."""
+        return self.writer.abort() if self.writer is not None else None
