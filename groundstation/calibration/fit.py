@@ -22,8 +22,10 @@ deviation is measured by ``tools/calibration_study.py``; the README has the tabl
    maneuver they were not fitted on (leave-one-maneuver-out cross-validated R^2), which also
    rejects an idle hand's drift and cross-talk between axes.
 4. Selection runs per family (palm position, palm rotation, fingers; any hand, plus the
-   two-hand variables) and per mode, greedily adding variables while held-out R^2 improves;
-   the best family/mode wins, preferring position control and fewer variables on a near tie.
+   two-hand variables) and per mode. It first decides which hands take part (a hand whose best
+   variable alone predicts held-out maneuvers), then greedily adds their variables while
+   held-out R^2 improves; the best family/mode wins, preferring position control and fewer
+   variables on a near tie.
 5. BIC uses an effective sample size n (1 - rho) / (1 + rho), rho the lag-1 autocorrelation of
    the residuals, since neighbouring samples of a slow hand motion are far from independent.
 6. Velocity control gets a dead band: deviations from the neutral pose smaller than 10% of the
@@ -60,6 +62,9 @@ MIN_GAIN_R2 = 0.02
 TIE_R2 = 0.01
 TRUST_R2 = 0.6
 DEADBAND_FRACTION = 0.1
+PARTICIPATE_R2 = 0.5
+PARTICIPATE_SHARE = 0.6
+TWO_HAND_MARGIN_R2 = 0.05
 KINDS = ("palm_position", "palm_rotation", "fingers")
 INT_NAMES = [f"int:{n}" for n in FEATURE_NAMES]
 
@@ -197,9 +202,9 @@ class _CvGroup:
             sse += float(self.yy[f] - 2 * w @ self.b[f][s] + w @ Gf @ w)
         return 1.0 - sse / self.sst if self.sst > 0 else -np.inf
 
-    def greedy(self, candidates: list[int]) -> tuple[list[int], float]:
-        chosen: list[int] = []
-        best = -np.inf
+    def greedy(self, candidates: list[int], seed: list[int] | None = None) -> tuple[list[int], float]:
+        chosen: list[int] = list(seed or [])
+        best = self.score(chosen) if chosen else -np.inf
         for _ in range(MAX_FEATURES):
             trials = [(self.score([*chosen, c]), c) for c in candidates if c not in chosen]
             if not trials:
@@ -210,6 +215,38 @@ class _CvGroup:
             chosen.append(c)
             best = score
         return chosen, best
+
+
+def _select(group: _CvGroup, hand_of: list[str], singles: list[float]) -> tuple[list[int], float, frozenset[str]]:
+    """Which hands the operator uses for this DoF, then which of their variables.
+
+    A hand takes part when its best variable alone predicts held-out maneuvers (R^2 at least
+    ``PARTICIPATE_R2`` and ``PARTICIPATE_SHARE`` of the best hand's), and both do when a
+    two-hand variable predicts clearly better than either hand alone; the greedy search then
+    runs over that hand's (or both hands' and the two-hand) variables only, starting from the
+    best two-hand variable for a two-handed strategy when it is within ``TIE_R2`` of the best.
+    """
+    best = {h: max((sc for sc, hh in zip(singles, hand_of, strict=True) if hh == h), default=-np.inf)
+            for h in ("right", "left")}  # fmt: skip
+    top = max(best.values())
+    hands = {h for h, sc in best.items() if sc >= max(PARTICIPATE_R2, PARTICIPATE_SHARE * top)}
+    two_hand = max((sc for sc, hh in zip(singles, hand_of, strict=True) if hh == "both"), default=-np.inf)
+    if two_hand >= PARTICIPATE_R2 and two_hand > top + TWO_HAND_MARGIN_R2:
+        hands = {"right", "left"}  # only the two hands together carry it (the gap between the palms)
+    if not hands:
+        hands = {max(best, key=lambda h: best[h])}
+    two = len(hands) == 2
+    allowed = [k for k, h in enumerate(hand_of) if h in hands or (two and h == "both")]
+    seed: list[int] = []
+    if two:
+        # Both hands do the same thing: their two-hand variable (the mean of the palms, or the
+        # gap between them) is the natural single regressor, and keeps working when one drops.
+        both = [k for k in allowed if hand_of[k] == "both"]
+        best_any = max(singles[k] for k in allowed)
+        if both and max(singles[k] for k in both) >= best_any - TIE_R2:
+            seed = [max(both, key=lambda k: singles[k])]
+    chosen, score = group.greedy(allowed, seed)
+    return chosen, score, frozenset(hands)
 
 
 def _folds(ds: Dataset, dof: str) -> np.ndarray:
@@ -252,12 +289,13 @@ def fit_default(rec: Recording) -> dict[str, DofModel]:
                     continue
                 Z, mean, std = zscore(C[rows][:, cols])
                 group = _CvGroup(Z, Y[rows, j], folds[rows])
-                chosen, score = group.greedy(list(range(len(cols))))
-                single += [(group.score([k]), names[c]) for k, c in enumerate(cols)]
-                results.append((score, velocity, [cols[k] for k in chosen]))
+                singles = [group.score([k]) for k in range(len(cols))]
+                chosen, score, hands = _select(group, [family(names[c])[0] for c in cols], singles)
+                single += [(sc, names[c]) for sc, c in zip(singles, cols, strict=True)]
+                results.append((score, velocity, [cols[k] for k in chosen], hands))
         best = max(r[0] for r in results)
         near = [r for r in results if r[0] >= best - TIE_R2]
-        score, velocity, chosen_cols = min(near, key=lambda r: (r[1], len(r[2]), -r[0]))
+        score, velocity, chosen_cols, hands = min(near, key=lambda r: (r[1], len(r[2]), -r[0]))
         other = max((r[0] for r in results if r[1] != velocity), default=float("nan"))
         rows = np.isfinite(C[:, chosen_cols]).all(axis=1)
         Z, mean, std = zscore(C[rows][:, chosen_cols])
@@ -272,7 +310,7 @@ def fit_default(rec: Recording) -> dict[str, DofModel]:
             weights=coef, mean=mean, std=std, intercept=intercept,
             neutral=neutral[base] if velocity else np.zeros(len(base)), ridge=ridge, lag_s=lag,
             deadband=deadband[base] if velocity else None,
-            rest=rest, range=rng, rate=rate,
+            rest=rest, range=rng, rate=rate, hands=sorted(hands),
             quality={"r2_fit": r2(y, intercept + Z @ coef), "r2_cv": float(score), "r2_cv_other_mode": other,
                      "df": df, "n": float(len(y)), "n_eff": n_eff},
             ranking=[(n, float(s)) for s, n in sorted(single, reverse=True)[:5]],

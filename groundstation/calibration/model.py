@@ -30,6 +30,7 @@ class DofModel:
     rest: float = 0.0  # the DoF's value at rest during calibration
     range: float = 1.0  # largest displacement from rest shown during calibration
     rate: float = 1.0  # largest rate shown during calibration
+    hands: list[str] = field(default_factory=list)  # the hands the operator uses for this DoF
     quality: dict[str, float] = field(default_factory=dict)
     trusted: bool = True
     warnings: list[str] = field(default_factory=list)

@@ -95,6 +95,7 @@ def _model_dict(m: DofModel) -> dict[str, Any]:
         "rest": round(float(m.rest), 6),
         "range": round(float(m.range), 6),
         "rate": round(float(m.rate), 6),
+        "hands": list(m.hands),
         "trusted": bool(m.trusted),
         "warnings": list(m.warnings),
         "quality": {k: (None if not math.isfinite(v) else round(float(v), 4)) for k, v in m.quality.items()},
@@ -181,9 +182,18 @@ def _parse_model(dof: str, d: Any) -> DofModel:
         range=_num(d.get("range", 1.0), f"{w}range", positive=True),
         rate=_num(d.get("rate", 1.0), f"{w}rate", positive=True),
         quality={str(q): (float(v) if isinstance(v, int | float) else float("nan")) for q, v in quality.items()},
+        hands=_hands(d.get("hands"), f"{w}hands"),
         trusted=trusted, warnings=[str(x) for x in d.get("warnings", []) or []],
         ranking=[(str(r[0]), float(r[1])) for r in ranking if isinstance(r, list) and len(r) == 2],
     )  # fmt: skip
+
+
+def _hands(v: Any, key: str) -> list[str]:
+    if v is None:
+        return []
+    if not isinstance(v, list) or not set(v) <= {"right", "left"}:
+        raise _Bad(f"{key}: expected a list of right/left, got {v!r}")
+    return [str(h) for h in v]
 
 
 def profile_from_dict(obj: Any) -> Profile:

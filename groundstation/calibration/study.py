@@ -1,0 +1,104 @@
+"""A battery of synthetic subjects through a calibration method, scored against the truth.
+
+For each subject: one calibration recording (seed s, the default maneuver order) is fitted; a
+second recording of the same subject (another seed, another maneuver order) is held out. Per
+DoF the score is whether the fitted mode matches the subject's strategy, whether the feature
+family does (which hands, and palm position / palm rotation / fingers), and the held-out R^2
+of ``gs profile evaluate``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from groundstation.calibration.fit import fit
+from groundstation.calibration.mapping import evaluate
+from groundstation.calibration.model import DofModel
+from groundstation.calibration.profile import Profile
+from groundstation.calibration.schedule import DEFAULT_ORDER, Schedule
+from groundstation.hands.features import family
+from groundstation.hands.sources.synthetic import Subject, battery, record_session
+
+DOFS = ("x", "y", "z", "s")
+WEIGHT_SHARE = 0.25  # a selected variable counts toward the family if its weight is >= 25% of the largest
+
+
+@dataclass(frozen=True)
+class DofScore:
+    subject: str
+    method: str
+    dof: str
+    mode_ok: bool
+    family_ok: bool
+    r2_heldout: float
+    predicted: str
+    truth: str
+
+
+def predicted_family(m: DofModel) -> tuple[frozenset[str], str]:
+    """The hands the fit found taking part (or, for a paper fit, the hands of the variables
+    carrying at least ``WEIGHT_SHARE`` of the largest weight), and the kind of the top variable."""
+    if not m.features:
+        return frozenset(), "none"
+    contrib = np.abs(m.weights)
+    hands: set[str] = set(m.hands)
+    if not hands:
+        for f, c in zip(m.features, contrib, strict=True):
+            if c >= WEIGHT_SHARE * contrib.max():
+                h = family(f)[0]
+                hands |= {"right", "left"} if h == "both" else {h}
+    return frozenset(hands), family(m.features[int(np.argmax(contrib))])[1]
+
+
+def _fam_text(f: tuple[frozenset[str], str]) -> str:
+    hands = "+".join(sorted(f[0])) or "-"
+    return f"{hands} {f[1]}"
+
+
+def score_subject(subject: Subject, method: str, seed: int = 1) -> tuple[list[DofScore], float]:
+    rec = record_session(subject, Schedule(), seed)
+    order = tuple(np.random.default_rng(seed + 1000).permutation(DEFAULT_ORDER))
+    held = record_session(subject, Schedule(order), seed + 1)
+    t0 = time.perf_counter()
+    models = fit(rec, method)
+    fit_s = time.perf_counter() - t0
+    ev = evaluate(Profile("study", models, method), held)
+    out = []
+    for dof in DOFS:
+        st, m = subject.strategies[dof], models[dof]
+        pf = predicted_family(m)
+        out.append(DofScore(subject.name, method, dof, m.mode == st.mode and m.trusted, pf == st.family,
+                            float(ev[dof]["r2"]), f"{m.mode[0].upper()} {_fam_text(pf)}",
+                            f"{st.mode[0].upper()} {_fam_text(st.family)}"))  # fmt: skip
+    return out, fit_s
+
+
+def run(subjects: list[Subject] | None = None, methods: tuple[str, ...] = ("default", "paper"),
+        seed: int = 1) -> tuple[list[DofScore], dict[str, list[float]]]:  # fmt: skip
+    subjects = subjects or battery()
+    scores: list[DofScore] = []
+    times: dict[str, list[float]] = {m: [] for m in methods}
+    for sub in subjects:
+        for method in methods:
+            s, dt = score_subject(sub, method, seed)
+            scores += s
+            times[method].append(dt)
+    return scores, times
+
+
+def summary(scores: list[DofScore], method: str) -> dict[str, float]:
+    mine = [s for s in scores if s.method == method]
+    r2 = np.array([s.r2_heldout for s in mine])
+    r2 = np.where(np.isfinite(r2), r2, -np.inf)
+    return {
+        "dofs": len(mine),
+        "mode_ok": sum(s.mode_ok for s in mine) / len(mine),
+        "family_ok": sum(s.family_ok for s in mine) / len(mine),
+        "both_ok": sum(s.mode_ok and s.family_ok for s in mine) / len(mine),
+        "r2_median": float(np.median(r2)),
+        "r2_min": float(r2.min()),
+        "r2_ge_085": float(np.mean(r2 >= 0.85)),
+    }

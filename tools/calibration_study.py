@@ -1,0 +1,56 @@
+"""Run the synthetic battery through both calibration methods and print how each did.
+
+Per method: the share of DoFs with the right mode and the right feature family, and the
+held-out R^2 (a second recording of each subject with another seed and maneuver order).
+Run: ``python tools/calibration_study.py [--seed 1] [--detail] [--json FILE]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import asdict
+
+import numpy as np
+
+from groundstation.calibration.study import run, summary
+from groundstation.hands.sources.synthetic import battery
+
+
+def _r2(v: float) -> str:
+    return f"{v:6.2f}" if v > -10 else "  <-10"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--detail", action="store_true", help="one line per subject and DoF")
+    ap.add_argument("--json", help="write every score as JSON here")
+    args = ap.parse_args()
+    subjects = battery()
+    scores, times = run(subjects, seed=args.seed)
+    if args.detail:
+        print(
+            f"{'subject':26s} {'dof':3s} {'method':8s} {'truth':28s} {'fitted':28s} {'mode':4s} {'fam':4s} R² held-out"
+        )
+        for s in scores:
+            print(f"{s.subject:26s} {s.dof:3s} {s.method:8s} {s.truth:28s} {s.predicted:28s} "
+                  f"{'ok' if s.mode_ok else 'NO':4s} {'ok' if s.family_ok else 'NO':4s} {_r2(s.r2_heldout)}")  # fmt: skip
+        print()
+    print(f"{len(subjects)} synthetic subjects x 4 DoFs, held-out recording per subject (seed {args.seed})")
+    print(f"{'method':8s} {'mode ok':>8s} {'family ok':>10s} {'both ok':>8s} {'R² median':>10s} {'R² min':>7s} "
+          f"{'R²>=0.85':>9s} {'fit s (median)':>15s}")  # fmt: skip
+    for method in ("default", "paper"):
+        s = summary(scores, method)
+        print(f"{method:8s} {s['mode_ok']:8.0%} {s['family_ok']:10.0%} {s['both_ok']:8.0%} {_r2(s['r2_median']):>10s} "
+              f"{_r2(s['r2_min']):>7s} {s['r2_ge_085']:9.0%} {float(np.median(times[method])):15.2f}")  # fmt: skip
+    if args.json:
+        rows = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(s).items()}
+                for s in scores]  # fmt: skip
+        with open(args.json, "w") as f:
+            json.dump({"seed": args.seed, "scores": rows}, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
