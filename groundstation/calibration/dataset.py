@@ -44,17 +44,22 @@ class Dataset:
         """(n, F) each variable minus its maneuver's start pose."""
         return self.X - self.neutral[self.segment]
 
-    def integrals(self, neutral: np.ndarray | None = None, deadband: np.ndarray | None = None) -> np.ndarray:
+    def integrals(self, neutral: np.ndarray | None = None, deadband: np.ndarray | None = None,
+                  bridge: bool = False) -> np.ndarray:  # fmt: skip
         """(n, F) integral of each variable minus ``neutral`` (per maneuver, or the dataset's own
-        start poses when None), restarting at each maneuver; missing samples add nothing. With
-        ``deadband``, deviations are soft-thresholded by it first (see :func:`soft_threshold`)."""
+        start poses when None), restarting at each maneuver; missing samples add nothing, or with
+        ``bridge`` the variable is interpolated across them (so a dropout does not bias the fit's
+        gain). With ``deadband``, deviations are soft-thresholded first (:func:`soft_threshold`)."""
         out = np.zeros_like(self.X)
         for m in range(self.n_maneuvers):
             rows = np.nonzero(self.segment == m)[0]
             if len(rows) == 0:
                 continue
             base = self.neutral[m] if neutral is None else neutral
-            dev = np.nan_to_num(self.X[rows] - base, nan=0.0)
+            x = self.X[rows]
+            if bridge:
+                x = np.column_stack([_fill(self.t_s[rows], x[:, i]) for i in range(x.shape[1])])
+            dev = np.nan_to_num(x - base, nan=0.0)
             if deadband is not None:
                 dev = soft_threshold(dev, deadband)
             dt = np.diff(self.t_s[rows], prepend=self.t_s[rows[0]])
@@ -71,6 +76,13 @@ class Dataset:
             if len(rows):
                 out[rows] = self.Y[rows[0]]
         return out
+
+
+def _fill(t: np.ndarray, col: np.ndarray) -> np.ndarray:
+    ok = np.isfinite(col)
+    if ok.all() or not ok.any():
+        return col
+    return np.interp(t, t[ok], col[ok])
 
 
 def soft_threshold(dev: np.ndarray, deadband: np.ndarray) -> np.ndarray:

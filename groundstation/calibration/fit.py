@@ -221,8 +221,8 @@ def _select(group: _CvGroup, hand_of: list[str], singles: list[float]) -> tuple[
     """Which hands the operator uses for this DoF, then which of their variables.
 
     A hand takes part when its best variable alone predicts held-out maneuvers (R^2 at least
-    ``PARTICIPATE_R2`` and ``PARTICIPATE_SHARE`` of the best hand's), and both do when a
-    two-hand variable predicts clearly better than either hand alone; the greedy search then
+    ``PARTICIPATE_R2`` and ``PARTICIPATE_SHARE`` of the best hand's), and both do when the gap
+    between the palms predicts clearly better than either hand alone; the greedy search then
     runs over that hand's (or both hands' and the two-hand) variables only, starting from the
     best two-hand variable for a two-handed strategy when it is within ``TIE_R2`` of the best.
     """
@@ -230,18 +230,18 @@ def _select(group: _CvGroup, hand_of: list[str], singles: list[float]) -> tuple[
             for h in ("right", "left")}  # fmt: skip
     top = max(best.values())
     hands = {h for h, sc in best.items() if sc >= max(PARTICIPATE_R2, PARTICIPATE_SHARE * top)}
-    two_hand = max((sc for sc, hh in zip(singles, hand_of, strict=True) if hh == "both"), default=-np.inf)
+    two_hand = max((sc for sc, hh in zip(singles, hand_of, strict=True) if hh == "pair"), default=-np.inf)
     if two_hand >= PARTICIPATE_R2 and two_hand > top + TWO_HAND_MARGIN_R2:
         hands = {"right", "left"}  # only the two hands together carry it (the gap between the palms)
     if not hands:
         hands = {max(best, key=lambda h: best[h])}
     two = len(hands) == 2
-    allowed = [k for k, h in enumerate(hand_of) if h in hands or (two and h == "both")]
+    allowed = [k for k, h in enumerate(hand_of) if h in hands or (two and h in ("both", "pair"))]
     seed: list[int] = []
     if two:
         # Both hands do the same thing: their two-hand variable (the mean of the palms, or the
         # gap between them) is the natural single regressor, and keeps working when one drops.
-        both = [k for k in allowed if hand_of[k] == "both"]
+        both = [k for k in allowed if hand_of[k] in ("both", "pair")]
         best_any = max(singles[k] for k in allowed)
         if both and max(singles[k] for k in both) >= best_any - TIE_R2:
             seed = [max(both, key=lambda k: singles[k])]
@@ -264,7 +264,7 @@ def fit_default(rec: Recording) -> dict[str, DofModel]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         deadband = DEADBAND_FRACTION * np.nan_to_num(np.nanpercentile(np.abs(ds.deviations()), 98, axis=0))
-    C = np.hstack([ds.X, ds.integrals(deadband=deadband)])
+    C = np.hstack([ds.X, ds.integrals(deadband=deadband, bridge=True)])
     names = FEATURE_NAMES + INT_NAMES
     usable = np.nonzero(np.isnan(ds.X).mean(axis=0) <= MAX_MISSING)[0]
     usable = np.concatenate([usable, usable + len(FEATURE_NAMES)])
@@ -290,7 +290,8 @@ def fit_default(rec: Recording) -> dict[str, DofModel]:
                 Z, mean, std = zscore(C[rows][:, cols])
                 group = _CvGroup(Z, Y[rows, j], folds[rows])
                 singles = [group.score([k]) for k in range(len(cols))]
-                chosen, score, hands = _select(group, [family(names[c])[0] for c in cols], singles)
+                hand_of = ["pair" if names[c].endswith("palm_gap") else family(names[c])[0] for c in cols]
+                chosen, score, hands = _select(group, hand_of, singles)
                 single += [(sc, names[c]) for sc, c in zip(singles, cols, strict=True)]
                 results.append((score, velocity, [cols[k] for k in chosen], hands))
         best = max(r[0] for r in results)
