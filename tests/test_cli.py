@@ -22,10 +22,11 @@ def test_help_imports_nothing_heavy():
         "from groundstation.cli import main\n"
         "with contextlib.redirect_stdout(io.StringIO()):\n"
         "    main(['--help'])\n"
-        "    try:\n"
-        "        main(['sitl', '--help'])\n"
-        "    except SystemExit:\n"
-        "        pass\n"
+        "    for cmd in ('sitl', 'calibrate', 'profile'):\n"
+        "        try:\n"
+        "            main([cmd, '--help'])\n"
+        "        except SystemExit:\n"
+        "            pass\n"
         "print(sorted(m for m in ('numpy', 'scipy', 'pymavlink', 'textual', 'yaml') if m in sys.modules))\n"
     )
     out = _run("-c", code)

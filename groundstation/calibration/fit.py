@@ -117,8 +117,7 @@ def fit_paper(rec: Recording) -> dict[str, DofModel]:
         lam = alpha * snr**SNR_K
         lam = lam / lam.sum()
         order = np.argsort(-lam)
-        m_count = int(np.searchsorted(np.cumsum(lam[order]), TAU) + 1)
-        selected = order[:m_count]
+        selected = select_tau(lam, TAU)
         velocity = names[usable[selected[0]]].startswith("int:")
         keep = [k for k in selected if names[usable[k]].startswith("int:") == velocity]
         coef, intercept, ridge, df = ridge_bic(Z[:, keep], y)
@@ -132,6 +131,15 @@ def fit_paper(rec: Recording) -> dict[str, DofModel]:
             ranking=[(names[usable[k]], float(lam[k])) for k in order[:5]],
         )  # fmt: skip
     return models
+
+
+def select_tau(lam: np.ndarray, tau: float = TAU) -> np.ndarray:
+    """The paper's rule: rank by normalised lambda, keep the first M whose sum reaches ``tau``."""
+    lam = np.asarray(lam, dtype=float)
+    order = np.argsort(-lam, kind="stable")
+    total = np.cumsum(lam[order] / lam.sum())
+    m = int(np.searchsorted(total, tau - 1e-12) + 1)
+    return order[: min(m, len(order))]
 
 
 def _untrusted(dof: str, rest: float, rng: float, rate: float, why: str) -> DofModel:

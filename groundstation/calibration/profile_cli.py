@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
 import sys
@@ -12,16 +13,20 @@ from groundstation.cliutil import OneLineParser
 
 
 def parser() -> OneLineParser:
-    p = OneLineParser(prog="gs profile", description="Operator profiles: list, show, evaluate against a recording.")
-    p.add_argument("--profiles-dir", help="profiles folder (default ./profiles if it exists, else the user data dir)")
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--profiles-dir", default=argparse.SUPPRESS,
+                        help="profiles folder (default ./profiles if it exists, else the user data dir)")  # fmt: skip
+    p = OneLineParser(prog="gs profile", description="Operator profiles: list, show, evaluate against a recording.",
+                      parents=[common])  # fmt: skip
     sub = p.add_subparsers(dest="action", required=True, parser_class=OneLineParser)
-    sub.add_parser("list", help="every profile with its per-DoF modes")
-    show = sub.add_parser("show", help="a profile's per-DoF mapping and fit quality")
+    sub.add_parser("list", help="every profile with its per-DoF modes", parents=[common])
+    show = sub.add_parser("show", help="a profile's per-DoF mapping and fit quality", parents=[common])
     show.add_argument("name")
     show.add_argument("--plot", type=Path, metavar="FILE.png", help="plot target vs prediction per maneuver and DoF")
     show.add_argument("--recording", type=Path, help="recording for --plot (default: the one it was fitted from)")
     show.add_argument("--force", action="store_true", help="overwrite an existing plot file")
-    ev = sub.add_parser("evaluate", help="R² per DoF of the profile's output against a recording's target")
+    ev = sub.add_parser("evaluate", help="R² per DoF of the profile's output against a recording's target",
+                        parents=[common])  # fmt: skip
     ev.add_argument("name")
     ev.add_argument("recording", type=Path)
     ev.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -38,7 +43,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from groundstation.calibration import profile as prof
     from groundstation.hands.recording import RecordingError, read_recording
 
-    pdir = prof.profiles_dir(args.profiles_dir)
+    pdir = prof.profiles_dir(getattr(args, "profiles_dir", None))
     out = sys.stdout
     try:
         if args.action == "list":

@@ -177,8 +177,13 @@ def _open_text(path: Path) -> IO[str]:
     return open(path, encoding="utf-8")
 
 
-def read_recording(path: str | Path) -> Recording:
-    """Read a whole recording; :class:`RecordingError` names the file and line of any problem."""
+def read_recording(path: str | Path, partial: bool = False) -> Recording:
+    """Read a whole recording; :class:`RecordingError` names the file and line of any problem.
+
+    With ``partial`` (recovering a ``.partial`` file of a session that crashed), a file that
+    ends early — a truncated last line, a gzip stream without its end — yields every complete
+    frame before that point instead of an error.
+    """
     path = Path(path)
     try:
         stream = _open_text(path)
@@ -188,15 +193,17 @@ def read_recording(path: str | Path) -> Recording:
     t: list[float] = []
     targets: list[list[float] | None] = []
     hands: dict[str, list[Any]] = {h: [] for h in HANDS}
+    header: tuple[str, list[Maneuver], dict[str, Any]] | None = None
     try:
         with stream:
-            header = None
             for lineno, line in enumerate(stream, start=1):  # noqa: B007 - lineno is used after the loop
                 if not line.strip():
                     continue
                 try:
                     obj = json.loads(line)
                 except json.JSONDecodeError as e:
+                    if partial and not line.endswith("\n"):
+                        break  # the line being written when the session stopped
                     raise _Bad(f"bad JSON: {e.msg} at column {e.colno}") from None
                 if header is None:
                     header = _parse_header(obj)
@@ -223,7 +230,10 @@ def read_recording(path: str | Path) -> Recording:
     except _Bad as e:
         raise RecordingError(f"{path}:{lineno}: {e}") from None
     except (OSError, EOFError, UnicodeDecodeError) as e:
-        raise RecordingError(f"{path}:{lineno + 1}: unreadable ({e})") from None
+        if not (partial and isinstance(e, EOFError) and header is not None):
+            raise RecordingError(f"{path}:{lineno + 1}: unreadable ({e})") from None
+    if header is None:
+        raise RecordingError(f"{path}:1: empty file: expected a header line")
     source, maneuvers, meta = header
     n = len(t)
     track = HandTrack.empty(n)

@@ -1,0 +1,80 @@
+"""The runtime mapping: One-Euro smoothing, untracked hands hold, re-centring, leader scaling."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from groundstation.calibration.fit import fit
+from groundstation.calibration.mapping import OneEuro, ProfileMapper
+from groundstation.calibration.profile import Profile
+from groundstation.calibration.schedule import Schedule
+from groundstation.hands.frame import HandFrame
+from groundstation.hands.sources.synthetic import SyntheticOperator, preset, record_session
+
+
+def test_one_euro_holds_a_constant_and_follows_a_step_faster_with_beta():
+    still = OneEuro(1, 1.0, 0.0, 1.0)
+    assert all(still(k / 100, np.array([5.0]))[0] == 5.0 for k in range(50))
+
+    def settle_time(beta: float) -> float:
+        f = OneEuro(1, 1.0, beta, 1.0)
+        f(0.0, np.array([0.0]))
+        for k in range(1, 500):
+            if f(k / 100, np.array([100.0]))[0] > 90.0:
+                return k / 100
+        return np.inf
+
+    slow, fast = settle_time(0.0), settle_time(0.5)
+    # beta = 0: a 1 Hz first-order low-pass at 100 Hz reaches 90% after ln(10) * tau ~ 0.4 s.
+    assert slow == pytest.approx(np.log(10) / (2 * np.pi) + 0.03, abs=0.08)
+    assert fast < slow / 3
+    reset = OneEuro(2, 1.0, 0.0, 1.0)
+    reset(0.0, np.array([0.0, 0.0]))
+    assert np.isnan(reset(0.01, np.array([np.nan, 1.0]))[0])
+    assert reset(0.02, np.array([50.0, 1.0]))[0] == 50.0  # a channel that comes back starts fresh
+
+
+@pytest.fixture(scope="module")
+def common_profile() -> Profile:
+    return Profile("c", fit(record_session(preset("common"), Schedule(), seed=1)))
+
+
+def _rest_frames(subject_name: str = "common", shift_mm: float = 0.0, n: int = 60) -> list[HandFrame]:
+    op = SyntheticOperator(preset(subject_name).with_(dropout_per_s=0.0, drift_mm_per_sqrt_s=0.0), seed=3)
+    t = np.arange(n) / 60.0
+    track = op.render(t, lambda tt: (np.zeros((len(tt), 4)), np.zeros((len(tt), 4))))
+    track.palm_mm["right"][:, 1] += shift_mm
+    track.tips_mm["right"][:, :, 1] += shift_mm
+    return [track.frame(i) for i in range(n)]
+
+
+def test_a_lost_hand_gives_no_value_and_the_command_holds(common_profile: Profile):
+    mapper = ProfileMapper(common_profile)
+    frames = _rest_frames()
+    out = mapper.update(frames[0])
+    assert out.tracked and all(out.value[d] is not None for d in "xyzs")
+    lost = mapper.update(HandFrame(frames[1].t_s, None, frames[1].left))
+    assert not lost.tracked and all(lost.value[d] is None for d in "xyzs")
+    assert mapper.command(lost) is None  # nothing tracked: the dead-man holds the swarm
+    cmd = mapper.command(out)
+    assert cmd is not None and abs(cmd.z) < 0.15
+
+
+def test_tare_recentres_on_the_operators_pose(common_profile: Profile):
+    raised = _rest_frames(shift_mm=40.0)  # the operator rests their hand 4 cm higher today
+    mapper = ProfileMapper(common_profile, smooth=False)
+    before = mapper.update(raised[-1]).value["z"]
+    assert before is not None and before > 0.3  # read as a climb of about 40 mm / 80 mm per m
+    assert mapper.tare(raised)
+    after = mapper.update(raised[-1]).value["z"]
+    assert after is not None and abs(after) < 0.05
+    assert not mapper.tare([HandFrame(0.0, None, None)])
+
+
+def test_leader_config_scales_by_what_calibration_showed():
+    profile = Profile("v", fit(record_session(preset("right-velocity"), Schedule(), seed=1)))
+    mapper = ProfileMapper(profile)
+    cfg = mapper.leader_config()
+    assert cfg.x.mode == "velocity" and cfg.x.gain == pytest.approx(profile.dofs["x"].rate)
+    assert profile.dofs["x"].rate == pytest.approx(1.0714, abs=0.01)  # 15/8 * 2 m / 3.5 s, minimum jerk
