@@ -22,8 +22,9 @@ def _sizes(text: str) -> tuple[int, ...]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = OneLineParser(prog="gs bench", description="Benchmarks with figures (median and spread over repeats).")
-    p.add_argument("which", choices=["sitl", "link", "control"], help="what to benchmark")
-    p.add_argument("--sizes", type=_sizes, default=None, help="fleet sizes, e.g. 1,4,16,64,256")
+    p.add_argument("which", choices=["sitl", "link", "control", "calibration"], help="what to benchmark")
+    p.add_argument("--sizes", type=_sizes, default=None,
+                   help="fleet sizes, e.g. 1,4,16,64,256 (calibration: sample rates, e.g. 30,60,120)")  # fmt: skip
     p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run (default 10)")
     p.add_argument("--repeat", type=int, default=3, help="runs per figure (default 3)")
     p.add_argument("--json", type=Path, help="also write the figures as JSON here")
@@ -36,11 +37,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json is not None and args.json.exists() and not args.force:
         p.error(f"argument --json: {args.json} exists (use --force to overwrite)")
 
-    from groundstation.bench import control_bench, link_bench, sitl_bench
+    from groundstation.bench import calibration_bench, control_bench, link_bench, sitl_bench
     from groundstation.bench.stats import machine
     from sitl.runner import write_json_atomic
 
-    module = {"sitl": sitl_bench, "link": link_bench, "control": control_bench}[args.which]
+    modules = {"sitl": sitl_bench, "link": link_bench, "control": control_bench, "calibration": calibration_bench}
+    module = modules[args.which]
     text, data = module.run(args.sizes or module.DEFAULT_SIZES, args.seconds, args.repeat)
     sys.stdout.write(text + "\n")
     if args.json is not None:
