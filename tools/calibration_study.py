@@ -10,12 +10,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from dataclasses import asdict
+from dataclasses import asdict, fields, replace
 
 import numpy as np
 
+from groundstation.calibration.fit import Options
 from groundstation.calibration.study import run, summary
-from groundstation.hands.sources.synthetic import battery
+from groundstation.hands.sources.synthetic import Subject, battery
 
 
 def _r2(v: float) -> str:
@@ -27,16 +28,21 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--detail", action="store_true", help="one line per subject and DoF")
     ap.add_argument("--json", help="write every score as JSON here")
+    ap.add_argument("--ablations", action="store_true", help="the default method with each deviation switched off")
     args = ap.parse_args()
     subjects = battery()
+    if args.ablations:
+        ablations(subjects, args.seed)
+        return
     scores, times = run(subjects, seed=args.seed)
     if args.detail:
         print(
             f"{'subject':26s} {'dof':3s} {'method':8s} {'truth':28s} {'fitted':28s} {'mode':4s} {'fam':4s} R² held-out"
         )
         for s in scores:
-            print(f"{s.subject:26s} {s.dof:3s} {s.method:8s} {s.truth:28s} {s.predicted:28s} "
-                  f"{'ok' if s.mode_ok else 'NO':4s} {'ok' if s.family_ok else 'NO':4s} {_r2(s.r2_heldout)}")  # fmt: skip
+            marks = f"{'ok' if s.mode_ok else 'NO':4s} {'ok' if s.family_ok else 'NO':4s}"
+            line = f"{s.subject:26s} {s.dof:3s} {s.method:8s} {s.truth:28s} {s.predicted:28s}"
+            print(f"{line} {marks} {_r2(s.r2_heldout)}")
         print()
     print(f"{len(subjects)} synthetic subjects x 4 DoFs, held-out recording per subject (seed {args.seed})")
     print(f"{'method':8s} {'mode ok':>8s} {'family ok':>10s} {'both ok':>8s} {'R² median':>10s} {'R² min':>7s} "
@@ -50,6 +56,22 @@ def main() -> None:
                 for s in scores]  # fmt: skip
         with open(args.json, "w") as f:
             json.dump({"seed": args.seed, "scores": rows}, f, indent=1)
+
+
+def ablations(subjects: list[Subject], seed: int) -> None:
+    print(
+        f"default method, one deviation from the paper switched off at a time ({len(subjects)} subjects, seed {seed})"
+    )
+    print(f"{'variant':34s} {'mode+family ok':>15s} {'R² median':>10s} {'R² min':>7s} {'R²>=0.85':>9s}")
+    variants = [("all deviations (default)", Options())] + [
+        (f"without {name}", replace(Options(), **{name: False})) for name in (f.name for f in fields(Options))
+    ]
+    for label, opt in variants:
+        scores, _ = run(subjects, ("default",), seed, opt)
+        s = summary(scores, "default")
+        print(
+            f"{label:34s} {s['both_ok']:15.0%} {_r2(s['r2_median']):>10s} {_r2(s['r2_min']):>7s} {s['r2_ge_085']:9.0%}"
+        )
 
 
 if __name__ == "__main__":

@@ -40,6 +40,7 @@ A DoF whose held-out R^2 stays below ``TRUST_R2`` is marked untrusted with a war
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.ndimage import uniform_filter1d
@@ -69,11 +70,25 @@ KINDS = ("palm_position", "palm_rotation", "fingers")
 INT_NAMES = [f"int:{n}" for n in FEATURE_NAMES]
 
 
-def fit(rec: Recording, method: str = "default") -> dict[str, DofModel]:
+@dataclass(frozen=True)
+class Options:
+    """The default method's deviations from the paper, each of which can be switched off to
+    measure it (``tools/calibration_study.py --ablations``)."""
+
+    lag: bool = True  # 1. estimate and compensate the operator's reaction lag
+    start_pose_integrals: bool = True  # 2. integrate deviations from each maneuver's start pose
+    hands_first: bool = True  # 4. decide the hands taking part before selecting variables
+    effective_n: bool = True  # 5. BIC with the autocorrelation-corrected sample size
+    deadband: bool = True  # 6. a dead band around the neutral pose for velocity control
+    grid: bool = True  # 7. resample on a uniform 30 Hz grid
+    bridge: bool = True  # integrals interpolate across dropouts in the fit
+
+
+def fit(rec: Recording, method: str = "default", options: Options | None = None) -> dict[str, DofModel]:
     if method == "paper":
         return fit_paper(rec)
     if method == "default":
-        return fit_default(rec)
+        return fit_default(rec, options or Options())
     raise ValueError(f"unknown method {method!r}: expected one of {', '.join(METHODS)}")
 
 
@@ -257,6 +272,10 @@ def _select(group: _CvGroup, hand_of: list[str], singles: list[float]) -> tuple[
     return chosen, score, frozenset(hands)
 
 
+def _hands_of(h: str) -> tuple[str, ...]:
+    return ("right", "left") if h in ("both", "pair") else (h,)
+
+
 def _folds(ds: Dataset, dof: str) -> np.ndarray:
     """Maneuvers as folds; a DoF moved by a single maneuver gets it split in two halves."""
     folds = ds.segment.copy()
@@ -267,18 +286,22 @@ def _folds(ds: Dataset, dof: str) -> np.ndarray:
     return folds
 
 
-def fit_default(rec: Recording) -> dict[str, DofModel]:
-    ds = build(rec, GRID_HZ)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        deadband = DEADBAND_FRACTION * np.nan_to_num(np.nanpercentile(np.abs(ds.deviations()), 98, axis=0))
-    C = np.hstack([ds.X, ds.integrals(deadband=deadband, bridge=True)])
+def fit_default(rec: Recording, options: Options | None = None) -> dict[str, DofModel]:
+    opt = options or Options()
+    ds = build(rec, GRID_HZ if opt.grid else None)
+    zero = None if opt.start_pose_integrals else np.zeros(len(FEATURE_NAMES))
+    deadband = None
+    if opt.deadband and opt.start_pose_integrals:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            deadband = DEADBAND_FRACTION * np.nan_to_num(np.nanpercentile(np.abs(ds.deviations()), 98, axis=0))
+    C = np.hstack([ds.X, ds.integrals(neutral=zero, deadband=deadband, bridge=opt.bridge)])
     names = FEATURE_NAMES + INT_NAMES
     usable = np.nonzero(np.isnan(ds.X).mean(axis=0) <= MAX_MISSING)[0]
     usable = np.concatenate([usable, usable + len(FEATURE_NAMES)])
-    lag = estimate_lag(ds, C[:, usable])
+    lag = estimate_lag(ds, C[:, usable]) if opt.lag else 0.0
     Y = shift_targets(ds, lag)
-    neutral = np.nanmean(ds.neutral, axis=0)
+    neutral = np.nanmean(ds.neutral, axis=0) if opt.start_pose_integrals else np.zeros(len(FEATURE_NAMES))
     models = {}
     for dof in DOFS:
         j = DOF_INDEX[dof]
@@ -299,7 +322,11 @@ def fit_default(rec: Recording) -> dict[str, DofModel]:
                 group = _CvGroup(Z, Y[rows, j], folds[rows])
                 singles = [group.score([k]) for k in range(len(cols))]
                 hand_of = ["pair" if names[c].endswith("palm_gap") else family(names[c])[0] for c in cols]
-                chosen, score, hands = _select(group, hand_of, singles)
+                if opt.hands_first:
+                    chosen, score, hands = _select(group, hand_of, singles)
+                else:
+                    chosen, score = group.greedy(list(range(len(cols))))
+                    hands = frozenset(h for k in chosen for h in _hands_of(hand_of[k]))
                 single += [(sc, names[c]) for sc, c in zip(singles, cols, strict=True)]
                 results.append((score, velocity, [cols[k] for k in chosen], hands))
         best = max(r[0] for r in results)
@@ -311,14 +338,14 @@ def fit_default(rec: Recording) -> dict[str, DofModel]:
         y = Y[rows, j]
         coef0, b0, _, _ = ridge_bic(Z, y, grid=np.array([0.0]))
         rho = min(max(lag1_autocorrelation(y - b0 - Z @ coef0), 0.0), 0.99)
-        n_eff = len(y) * (1 - rho) / (1 + rho)
+        n_eff = len(y) * (1 - rho) / (1 + rho) if opt.effective_n else float(len(y))
         coef, intercept, ridge, df = ridge_bic(Z, y, n_eff=n_eff)
         base = [c % len(FEATURE_NAMES) for c in chosen_cols]
         model = DofModel(
             dof=dof, mode="velocity" if velocity else "position", features=[names[c] for c in chosen_cols],
             weights=coef, mean=mean, std=std, intercept=intercept,
             neutral=neutral[base] if velocity else np.zeros(len(base)), ridge=ridge, lag_s=lag,
-            deadband=deadband[base] if velocity else None,
+            deadband=deadband[base] if velocity and deadband is not None else None,
             rest=rest, range=rng, rate=rate, hands=sorted(hands),
             quality={"r2_fit": r2(y, intercept + Z @ coef), "r2_cv": float(score), "r2_cv_other_mode": other,
                      "df": df, "n": float(len(y)), "n_eff": n_eff},

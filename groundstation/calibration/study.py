@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from groundstation.calibration.fit import fit
+from groundstation.calibration.fit import Options, fit
 from groundstation.calibration.mapping import evaluate
 from groundstation.calibration.model import DofModel
 from groundstation.calibration.profile import Profile
@@ -58,12 +58,13 @@ def _fam_text(f: tuple[frozenset[str], str]) -> str:
     return f"{hands} {f[1]}"
 
 
-def score_subject(subject: Subject, method: str, seed: int = 1) -> tuple[list[DofScore], float]:
+def score_subject(subject: Subject, method: str, seed: int = 1,
+                  options: Options | None = None) -> tuple[list[DofScore], float]:  # fmt: skip
     rec = record_session(subject, Schedule(), seed)
     order = tuple(np.random.default_rng(seed + 1000).permutation(DEFAULT_ORDER))
     held = record_session(subject, Schedule(order), seed + 1)
     t0 = time.perf_counter()
-    models = fit(rec, method)
+    models = fit(rec, method, options)
     fit_s = time.perf_counter() - t0
     ev = evaluate(Profile("study", models, method), held)
     out = []
@@ -77,13 +78,13 @@ def score_subject(subject: Subject, method: str, seed: int = 1) -> tuple[list[Do
 
 
 def run(subjects: list[Subject] | None = None, methods: tuple[str, ...] = ("default", "paper"),
-        seed: int = 1) -> tuple[list[DofScore], dict[str, list[float]]]:  # fmt: skip
+        seed: int = 1, options: Options | None = None) -> tuple[list[DofScore], dict[str, list[float]]]:  # fmt: skip
     subjects = subjects or battery()
     scores: list[DofScore] = []
     times: dict[str, list[float]] = {m: [] for m in methods}
     for sub in subjects:
         for method in methods:
-            s, dt = score_subject(sub, method, seed)
+            s, dt = score_subject(sub, method, seed, options)
             scores += s
             times[method].append(dt)
     return scores, times
