@@ -13,7 +13,7 @@ from groundstation.cliutil import OneLineParser
 
 
 def parser() -> OneLineParser:
-    common = argparse.ArgumentParser(add_help=False)
+    common = OneLineParser(add_help=False)
     common.add_argument("--profiles-dir", default=argparse.SUPPRESS,
                         help="profiles folder (default ./profiles if it exists, else the user data dir)")  # fmt: skip
     p = OneLineParser(prog="gs profile", description="Operator profiles: list, show, evaluate against a recording.",
