@@ -82,6 +82,7 @@ class Options:
     deadband: bool = True  # 6. a dead band around the neutral pose for velocity control
     grid: bool = True  # 7. resample on a uniform 30 Hz grid
     bridge: bool = True  # integrals interpolate across dropouts in the fit
+    neutral_tracking: bool = True  # at runtime, a velocity DoF's neutral follows a resting hand
 
 
 def fit(rec: Recording, method: str = "default", options: Options | None = None) -> dict[str, DofModel]:

@@ -5,8 +5,10 @@ was trained (see :mod:`groundstation.calibration.model`). The hand variables a p
 smoothed by a One-Euro filter first (Casiez, Roussel & Vogel, "1€ Filter", CHI 2012): a
 low-pass whose cutoff rises with speed, so a still hand is steady and a moving one lags little.
 
-A DoF whose variables are not all tracked in a frame, or that the profile marks untrusted, gives
-no value: the caller holds it (stale input means hold, never repeat the last command).
+A velocity DoF's neutral pose follows a resting hand (deviation within twice the dead band)
+with the profile's ``filter.neutral_tau_s`` (5 s), so slow posture drift never turns into swarm motion. A DoF whose
+variables are not all tracked in a frame, or that the profile marks untrusted, gives no value:
+the caller holds it (stale input means hold, never repeat the last command).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from groundstation.hands.recording import Recording
 from groundstation.swarm.leader import DofAxis, DofCommand, LeaderConfig
 
 DOFS = ("x", "y", "z", "s")
+NEUTRAL_ZONE = 2.0  # velocity DoFs: deviations within this many dead bands count as a resting hand
 
 
 class OneEuro:
@@ -72,18 +75,30 @@ class ProfileMapper:
         self._pos = {d: [self.columns.index(FEATURE_INDEX[f]) for f in m.base_features] for d, m in self.models.items()}
         self._offset = {d: 0.0 for d in self.models}  # position DoFs: re-centring of the value
         self._neutral = {d: m.neutral.copy() for d, m in self.models.items()}
+        self._t: float | None = None
         f = profile.filter
         self.filter = OneEuro(len(self.columns), f.min_cutoff_hz, f.beta, f.d_cutoff_hz) if smooth else None
 
-    def _outputs(self, xs: np.ndarray) -> dict[str, np.ndarray]:
-        """(n, k) filtered variables -> per DoF (n,) values or rates (NaN where untracked)."""
+    def _step(self, t_s: float, x: np.ndarray) -> dict[str, float]:
+        """One frame's (k,) variables -> per DoF value or rate (NaN where untracked)."""
+        if self.filter is not None:
+            x = self.filter(t_s, x)
+        dt = 0.0 if self._t is None else max(t_s - self._t, 0.0)
+        self._t = t_s
         out = {}
         for dof, m in self.models.items():
-            x = xs[:, self._pos[dof]]
+            xi = x[self._pos[dof]]
             if m.mode == "position":
-                out[dof] = m.position(x) - self._offset[dof]
-            else:
-                out[dof] = m.velocity(x, self._neutral[dof])
+                out[dof] = float(m.position(xi[None, :])[0]) - self._offset[dof]
+                continue
+            out[dof] = float(m.velocity(xi[None, :], self._neutral[dof])[0])
+            tau = self.profile.filter.neutral_tau_s
+            if m.deadband is not None and dt > 0 and tau > 0:
+                # A resting hand creeps: while the deviation stays inside the neutral zone (twice the
+                # dead band) the neutral follows it slowly, so the drift never grows into motion.
+                dev = xi - self._neutral[dof]
+                if np.isfinite(dev).all() and (np.abs(dev) <= NEUTRAL_ZONE * m.deadband).all():
+                    self._neutral[dof] += (1.0 - math.exp(-dt / tau)) * dev
         return out
 
     def tare(self, rest_frames: list[HandFrame] | Recording) -> bool:
@@ -107,13 +122,10 @@ class ProfileMapper:
         return True
 
     def update(self, frame: HandFrame) -> DofOutput:
-        x = features(HandTrack.from_frames([frame]))[0, self.columns]
-        if self.filter is not None:
-            x = self.filter(frame.t_s, x)
-        outs = self._outputs(x[None, :])
+        outs = self._step(frame.t_s, features(HandTrack.from_frames([frame]))[0, self.columns])
         value: dict[str, float | None] = {d: None for d in DOFS}
         for d, v in outs.items():
-            value[d] = None if not np.isfinite(v[0]) else float(v[0])
+            value[d] = None if not math.isfinite(v) else v
         tracked = all(value[d] is not None for d in self.models)
         return DofOutput(frame.t_s, value, tracked)
 
@@ -145,11 +157,10 @@ class ProfileMapper:
         return LeaderConfig(**axes, **overrides)  # type: ignore[arg-type]
 
     def batch(self, rec: Recording) -> dict[str, np.ndarray]:
-        """The mapping over a whole recording, frame by frame through the filter."""
+        """The mapping over a whole recording, frame by frame as it would run live."""
         X = features(rec.track)[:, self.columns]
-        if self.filter is not None:
-            X = np.vstack([self.filter(float(t), x) for t, x in zip(rec.track.t_s, X, strict=True)]) if len(X) else X
-        return self._outputs(X)
+        rows = [self._step(float(t), x) for t, x in zip(rec.track.t_s, X, strict=True)]
+        return {d: np.array([r[d] for r in rows]) for d in self.models}
 
 
 def lead_in(rec: Recording, min_s: float = 0.5) -> Recording | None:

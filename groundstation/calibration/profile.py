@@ -52,6 +52,7 @@ class FilterSettings:
     min_cutoff_hz: float = 1.0
     beta: float = 0.02
     d_cutoff_hz: float = 1.0
+    neutral_tau_s: float = 5.0  # velocity DoFs: how fast the neutral follows a resting hand (0: never)
 
 
 @dataclass
@@ -224,7 +225,10 @@ def profile_from_dict(obj: Any) -> Profile:
         _num(f.get("min_cutoff_hz", 1.0), "filter.min_cutoff_hz", True),
         _num(f.get("beta", 0.02), "filter.beta"),
         _num(f.get("d_cutoff_hz", 1.0), "filter.d_cutoff_hz", True),
+        _num(f.get("neutral_tau_s", 5.0), "filter.neutral_tau_s"),
     )
+    if filt.neutral_tau_s < 0:
+        raise _Bad(f"filter.neutral_tau_s: expected 0 (off) or a positive number, got {filt.neutral_tau_s}")
     rec = obj.get("recording")
     return Profile(name, models, str(obj.get("method", "default")), str(obj.get("created", "")),
                    None if rec is None else str(rec), filt, dict(obj.get("meta") or {}))  # fmt: skip

@@ -17,7 +17,7 @@ import numpy as np
 from groundstation.calibration.fit import Options, fit
 from groundstation.calibration.mapping import evaluate
 from groundstation.calibration.model import DofModel
-from groundstation.calibration.profile import Profile
+from groundstation.calibration.profile import FilterSettings, Profile
 from groundstation.calibration.schedule import DEFAULT_ORDER, Schedule
 from groundstation.hands.features import family
 from groundstation.hands.sources.synthetic import Subject, battery, record_session
@@ -66,7 +66,9 @@ def score_subject(subject: Subject, method: str, seed: int = 1,
     t0 = time.perf_counter()
     models = fit(rec, method, options)
     fit_s = time.perf_counter() - t0
-    ev = evaluate(Profile("study", models, method), held)
+    opt = options or Options()
+    filt = FilterSettings() if opt.neutral_tracking else FilterSettings(neutral_tau_s=0.0)
+    ev = evaluate(Profile("study", models, method, filter=filt), held)
     out = []
     for dof in DOFS:
         st, m = subject.strategies[dof], models[dof]
