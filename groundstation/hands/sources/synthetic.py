@@ -102,6 +102,11 @@ class SyntheticOperator:
 
     def __post_init__(self) -> None:
         self.rng = np.random.default_rng(self.seed)
+        # Continuity between successive render() calls (a live stream renders a frame at a time).
+        self._drift_last: dict[str, tuple[float, np.ndarray]] = {}
+        self._tremor: dict[str, tuple[np.ndarray, float]] = {}
+        self._dropout_until: dict[str, float] = {}
+        self._presence_t: dict[str, float] = {}
 
     def times(self, duration_s: float) -> np.ndarray:
         s = self.subject
@@ -116,6 +121,7 @@ class SyntheticOperator:
         """
         s, rng, n = self.subject, self.rng, len(t)
         disp, rate = intent(t - s.lag_s)
+        live = segment is None  # a live stream: no repetitions, the operator's gain stays put
         segment = np.zeros(n, dtype=int) if segment is None else segment
         n_seg = int(segment.max()) + 1 if n else 1
         palm = {h: np.tile(REST_PALM_MM[h], (n, 1)) for h in HANDS}
@@ -125,10 +131,10 @@ class SyntheticOperator:
         used = {h for st in s.strategies.values() for h in st.hands}
         for h in HANDS:
             scale = 1.0 if h not in used else 0.3
-            palm[h] += scale * self._drift(t)
+            palm[h] += scale * self._drift(t, h)
         for dof, st in s.strategies.items():
             k = DOF_INDEX[dof]
-            factor = (1.0 + rng.normal(scale=s.repeat_spread, size=n_seg))[segment]
+            factor = np.ones(n) if live else (1.0 + rng.normal(scale=s.repeat_spread, size=n_seg))[segment]
             u = (disp[:, k] if st.mode == "position" else rate[:, k]) * factor
             amount = st.sign * (st.gain or DEFAULT_GAIN[(st.kind, st.mode)]) * u
             weights = st.weights or (1.0,) * len(st.hands)
@@ -150,8 +156,9 @@ class SyntheticOperator:
                 continue
             rest = REST_PALM_MM[h]
             p = rest + np.clip(palm[h] - rest, -s.saturation_mm, s.saturation_mm)
-            phase = rng.uniform(0, 2 * np.pi, size=3)
-            freq = rng.uniform(8.0, 11.0)
+            if h not in self._tremor:
+                self._tremor[h] = (rng.uniform(0, 2 * np.pi, size=3), float(rng.uniform(8.0, 11.0)))
+            phase, freq = self._tremor[h]
             tremor = s.tremor_mm * np.sin(2 * np.pi * freq * t[:, None] + phase)
             p = p + tremor + rng.normal(scale=s.noise_mm, size=(n, 3))
             ang = np.clip(angles[h], -70.0, 70.0) + tremor * 0.3 + rng.normal(scale=s.noise_deg, size=(n, 3))
@@ -160,7 +167,7 @@ class SyntheticOperator:
             open_, curled = TIPS_OPEN_MM * [mirror[h], 1, 1], TIPS_CURLED_MM * [mirror[h], 1, 1]
             tips_palm = open_ + c * (curled - open_) + rng.normal(scale=s.noise_mm, size=(n, 5, 3))
             tips = p[:, None, :] + np.einsum("nij,nkj->nki", rot.as_matrix(), tips_palm)
-            present = self._presence(t)
+            present = self._presence(t, h)
             track.present[h][:] = present
             track.palm_mm[h][present] = p[present]
             track.quat_wxyz[h][present] = rot.as_quat(scalar_first=True)[present]
@@ -168,27 +175,50 @@ class SyntheticOperator:
             track.confidence[h][present] = rng.uniform(0.85, 1.0, size=int(present.sum()))
         return track
 
-    def _drift(self, t: np.ndarray) -> np.ndarray:
+    def _drift(self, t: np.ndarray, hand: str) -> np.ndarray:
         """(n, 3) posture drift: an Ornstein-Uhlenbeck wander around the rest pose (a resting
-        hand creeps away and back, but stays within reach), intensity drift_mm_per_sqrt_s."""
+        hand creeps away and back, but stays within reach), intensity drift_mm_per_sqrt_s. Each
+        call continues from where the hand's drift was at the end of the previous one."""
         s, n = self.subject, len(t)
-        if n < 2 or s.drift_mm_per_sqrt_s <= 0:
+        if n == 0 or s.drift_mm_per_sqrt_s <= 0:
             return np.zeros((n, 3))
-        dt = float(t[-1] - t[0]) / (n - 1)
-        a = np.exp(-dt / s.drift_tau_s)
-        sd = s.drift_mm_per_sqrt_s * np.sqrt((1 - a**2) * s.drift_tau_s / 2)
-        start = self.rng.normal(scale=s.drift_mm_per_sqrt_s * np.sqrt(s.drift_tau_s / 2), size=(1, 3))
-        return lfilter([1.0], [1.0, -a], self.rng.normal(scale=sd, size=(n, 3)), axis=0, zi=start * a)[0]
+        tau, q = s.drift_tau_s, s.drift_mm_per_sqrt_s
+        if hand not in self._drift_last:
+            if n < 2:
+                start = self.rng.normal(scale=q * np.sqrt(tau / 2), size=(1, 3))
+                self._drift_last[hand] = (float(t[-1]), start[0])
+                return start.repeat(n, axis=0)
+            dt = float(t[-1] - t[0]) / (n - 1)
+            a = np.exp(-dt / tau)
+            sd = q * np.sqrt((1 - a**2) * tau / 2)
+            start = self.rng.normal(scale=q * np.sqrt(tau / 2), size=(1, 3))
+            out = lfilter([1.0], [1.0, -a], self.rng.normal(scale=sd, size=(n, 3)), axis=0, zi=start * a)[0]
+        else:
+            t_last, x = self._drift_last[hand]
+            out = np.empty((n, 3))
+            for k, tk in enumerate(t):
+                a = np.exp(-max(float(tk) - t_last, 0.0) / tau)
+                x = a * x + q * np.sqrt((1 - a**2) * tau / 2) * self.rng.normal(size=3)
+                out[k], t_last = x, float(tk)
+        self._drift_last[hand] = (float(t[-1]), out[-1].copy())
+        return out
 
-    def _presence(self, t: np.ndarray) -> np.ndarray:
+    def _presence(self, t: np.ndarray, hand: str) -> np.ndarray:
         s = self.subject
         present = np.ones(len(t), dtype=bool)
-        if s.dropout_per_s <= 0 or len(t) < 2:
+        if s.dropout_per_s <= 0 or len(t) == 0:
             return present
-        duration = float(t[-1] - t[0])
-        starts = self.rng.uniform(t[0], t[-1], size=self.rng.poisson(s.dropout_per_s * duration))
-        for t0 in starts:
-            present &= ~((t >= t0) & (t < t0 + s.dropout_s))
+        if hand not in self._presence_t and len(t) < 2:
+            self._presence_t[hand] = float(t[-1])
+            return present
+        t0 = self._presence_t.get(hand, float(t[0]))
+        present &= t >= self._dropout_until.get(hand, -np.inf)
+        duration = float(t[-1]) - t0
+        starts = self.rng.uniform(t0, t[-1], size=self.rng.poisson(s.dropout_per_s * max(duration, 0.0)))
+        for ts in starts:
+            present &= ~((t >= ts) & (t < ts + s.dropout_s))
+            self._dropout_until[hand] = max(self._dropout_until.get(hand, -np.inf), ts + s.dropout_s)
+        self._presence_t[hand] = float(t[-1])
         return present
 
 
