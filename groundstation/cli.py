@@ -10,6 +10,7 @@ USAGE = """usage: gs <command> [options]
 commands:
   calibrate  learn an operator's hand-to-swarm mapping (a profile) from an imitation session
   profile    list, show and evaluate operator profiles
+  inputs     list the input sources (hand trackers, gamepad, replay, synthetic) and which can run
   fly        fly the swarm (headless course flights with a report)
   sitl       run the bundled multi-vehicle MAVLink simulator
   status     connect, discover the fleet and print every vehicle's state
@@ -43,6 +44,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from groundstation.calibration.profile_cli import main as profile_main
 
         return profile_main(rest)
+    if command == "inputs":
+        from groundstation.hands.sources.registry import main as inputs_main
+
+        return inputs_main(rest)
     if command == "fly":
         from groundstation.flight.fly import main as fly_main
 

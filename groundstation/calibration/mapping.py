@@ -21,43 +21,13 @@ import numpy as np
 
 from groundstation.calibration.profile import Profile
 from groundstation.hands.features import FEATURE_INDEX, features
+from groundstation.hands.filter import OneEuro
 from groundstation.hands.frame import HandFrame, HandTrack
 from groundstation.hands.recording import Recording
 from groundstation.swarm.leader import DofAxis, DofCommand, LeaderConfig
 
 DOFS = ("x", "y", "z", "s")
 NEUTRAL_ZONE = 2.0  # velocity DoFs: deviations within this many dead bands count as a resting hand
-
-
-class OneEuro:
-    """Vectorised One-Euro filter over k channels; a NaN sample resets its channel."""
-
-    def __init__(self, k: int, min_cutoff_hz: float, beta: float, d_cutoff_hz: float) -> None:
-        self.min_cutoff, self.beta, self.d_cutoff = min_cutoff_hz, beta, d_cutoff_hz
-        self.x = np.full(k, np.nan)
-        self.dx = np.zeros(k)
-        self.t: float | None = None
-
-    @staticmethod
-    def _alpha(cutoff: np.ndarray | float, dt: float) -> np.ndarray:
-        tau = 1.0 / (2 * math.pi * np.asarray(cutoff))
-        return 1.0 / (1.0 + tau / dt)
-
-    def __call__(self, t_s: float, x: np.ndarray) -> np.ndarray:
-        dt = (t_s - self.t) if self.t is not None else 0.0
-        self.t = t_s
-        fresh = np.isnan(self.x) | np.isnan(x)
-        if dt <= 0:
-            self.x = np.where(fresh, x, self.x)
-            self.dx = np.where(fresh, 0.0, self.dx)
-            return self.x.copy()
-        dx = (x - self.x) / dt
-        self.dx = self.dx + self._alpha(self.d_cutoff, dt) * (dx - self.dx)
-        cutoff = self.min_cutoff + self.beta * np.abs(self.dx)
-        smoothed = self.x + self._alpha(cutoff, dt) * (x - self.x)
-        self.x = np.where(fresh, x, smoothed)
-        self.dx = np.where(fresh, 0.0, self.dx)
-        return self.x.copy()
 
 
 @dataclass(frozen=True)

@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from groundstation.calibration.fit import fit
-from groundstation.calibration.mapping import OneEuro, ProfileMapper
+from groundstation.calibration.mapping import ProfileMapper
 from groundstation.calibration.profile import Profile
 from groundstation.calibration.schedule import Schedule
+from groundstation.hands.filter import OneEuro
 from groundstation.hands.frame import HandFrame
 from groundstation.hands.sources.synthetic import SyntheticOperator, preset, record_session
 

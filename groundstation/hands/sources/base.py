@@ -1,0 +1,116 @@
+"""One interface for every input source: hand trackers, controllers, replays, synthetic operators.
+
+A source runs on the asyncio loop (or feeds it from a device thread), keeps its newest sample
+and reports its health: rate, tracked hands, confidence and the age of the newest sample. Hand
+sources produce :class:`HandFrame`; controller sources produce :class:`DofCommand`. A
+consumer that finds the newest sample too old treats it as no input (the flight loop's
+dead-man then holds the swarm): a source never repeats an old sample as if it were new.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from groundstation.hands.filter import HandFilter, HandFilterSettings
+from groundstation.hands.frame import HandFrame
+from groundstation.swarm.leader import DofCommand
+
+RATE_WINDOW_S = 2.0
+
+
+@dataclass(frozen=True)
+class Availability:
+    ok: bool
+    reason: str  # why not, or what was found
+
+
+@dataclass(frozen=True)
+class SourceHealth:
+    name: str
+    running: bool
+    rate_hz: float
+    tracked: tuple[str, ...]  # hands in the newest frame (controllers: ())
+    confidence: float | None  # mean over tracked hands, when the source gives one
+    age_s: float | None  # of the newest sample; None before the first
+    error: str | None = None
+
+
+class Source(ABC):
+    """Base of every source: newest sample, a rate estimate and health."""
+
+    name = "source"
+    kind = "hands"  # "hands" (HandFrame) or "dof" (DofCommand)
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        self.clock = clock
+        self._times: collections.deque[float] = collections.deque(maxlen=512)
+        self._latest: HandFrame | DofCommand | None = None
+        self.error: str | None = None
+        self.running = False
+        self._waiters: list[asyncio.Future[None]] = []
+
+    @classmethod
+    @abstractmethod
+    def availability(cls) -> Availability:
+        """Whether this source can run here, and why not (without opening the device)."""
+
+    async def start(self) -> None:
+        self.running = True
+
+    async def stop(self) -> None:
+        self.running = False
+
+    def publish(self, sample: HandFrame | DofCommand) -> None:
+        """A new sample (stamped with ``t_s`` on this source's clock)."""
+        self._latest = sample
+        self._times.append(sample.t_s)
+        for w in self._waiters:
+            if not w.done():
+                w.set_result(None)
+        self._waiters.clear()
+
+    def latest(self) -> HandFrame | DofCommand | None:
+        return self._latest
+
+    async def next_sample(self) -> HandFrame | DofCommand | None:
+        """Wait for the next published sample."""
+        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self._waiters.append(fut)
+        await fut
+        return self._latest
+
+    def health(self) -> SourceHealth:
+        now = self.clock()
+        recent = [t for t in self._times if now - t <= RATE_WINDOW_S]
+        rate = (len(recent) - 1) / (recent[-1] - recent[0]) if len(recent) > 1 and recent[-1] > recent[0] else 0.0
+        latest = self._latest
+        tracked: tuple[str, ...] = ()
+        conf = None
+        if isinstance(latest, HandFrame):
+            hands = [(h, latest.hand(h)) for h in ("right", "left")]
+            tracked = tuple(h for h, v in hands if v is not None)
+            cs = [v.confidence for _, v in hands if v is not None and v.confidence is not None]
+            conf = sum(cs) / len(cs) if cs else None
+        age = None if latest is None else max(0.0, now - latest.t_s)
+        return SourceHealth(self.name, self.running, rate, tracked, conf, age, self.error)
+
+
+class HandSource(Source):
+    """A source of hand frames, with an optional One-Euro filter on the raw geometry."""
+
+    kind = "hands"
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic,
+                 filter_settings: HandFilterSettings | None = None) -> None:  # fmt: skip
+        super().__init__(clock)
+        self.filter = HandFilter(filter_settings) if filter_settings is not None else None
+
+    def publish(self, sample: HandFrame | DofCommand) -> None:
+        if self.filter is not None and isinstance(sample, HandFrame):
+            sample = self.filter(sample)
+        super().publish(sample)

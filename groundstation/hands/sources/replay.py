@@ -1,0 +1,70 @@
+"""Replay: any recording v1 played back as a live hand source, at real speed or faster, looping."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from groundstation.hands.filter import HandFilterSettings
+from groundstation.hands.frame import HandFrame
+from groundstation.hands.recording import Recording, read_recording
+from groundstation.hands.sources.base import Availability, HandSource
+
+
+class ReplaySource(HandSource):
+    name = "replay"
+
+    def __init__(self, recording: Recording | str | Path, speed: float = 1.0, loop: bool = False,
+                 clock: Callable[[], float] = time.monotonic,
+                 filter_settings: HandFilterSettings | None = None) -> None:  # fmt: skip
+        super().__init__(clock, filter_settings)
+        if speed <= 0:
+            raise ValueError(f"replay speed {speed}: expected a positive number")
+        self.recording = recording if isinstance(recording, Recording) else read_recording(recording)
+        self.speed = speed
+        self.loop = loop
+        self.finished = asyncio.Event()
+        self._task: asyncio.Task[None] | None = None
+
+    @classmethod
+    def availability(cls) -> Availability:
+        return Availability(True, "plays any recording v1 (--input replay:FILE)")
+
+    def frames(self) -> list[HandFrame]:
+        rec = self.recording
+        return [rec.track.frame(i, None) for i in range(len(rec))]
+
+    async def start(self) -> None:
+        await super().start()
+        self._task = asyncio.create_task(self._run())
+
+    async def stop(self) -> None:
+        await super().stop()
+        if self._task is not None:
+            self._task.cancel()
+            await asyncio.gather(self._task, return_exceptions=True)
+
+    async def _run(self) -> None:
+        frames = self.frames()
+        if not frames:
+            self.finished.set()
+            return
+        t_first = frames[0].t_s
+        span = frames[-1].t_s - t_first
+        lap = 0
+        while self.running:
+            wall0 = self.clock()
+            for f in frames:
+                due = wall0 + (f.t_s - t_first) / self.speed
+                delay = due - self.clock()
+                if delay > 0:
+                    await asyncio.sleep(delay)
+                # Re-stamped on this source's clock: a consumer measures age against it.
+                self.publish(HandFrame(self.clock(), f.right, f.left, None))
+            lap += 1
+            if not self.loop:
+                break
+            await asyncio.sleep(max(span / max(len(frames) - 1, 1), 0.0) / self.speed)
+        self.finished.set()
