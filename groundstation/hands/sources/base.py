@@ -53,6 +53,7 @@ class Source(ABC):
         self.error: str | None = None
         self.running = False
         self._waiters: list[asyncio.Future[None]] = []
+        self.listeners: list[Callable[[HandFrame | DofCommand], None]] = []  # called with every sample
 
     @classmethod
     @abstractmethod
@@ -69,6 +70,8 @@ class Source(ABC):
         """A new sample (stamped with ``t_s`` on this source's clock)."""
         self._latest = sample
         self._times.append(sample.t_s)
+        for listener in self.listeners:
+            listener(sample)
         for w in self._waiters:
             if not w.done():
                 w.set_result(None)
