@@ -22,7 +22,7 @@ def _sizes(text: str) -> tuple[int, ...]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     p = OneLineParser(prog="gs bench", description="Benchmarks with figures (median and spread over repeats).")
-    p.add_argument("which", choices=["sitl", "link", "control", "calibration"], help="what to benchmark")
+    p.add_argument("which", choices=["sitl", "link", "control", "calibration", "filter"], help="what to benchmark")
     p.add_argument("--sizes", type=_sizes, default=None,
                    help="fleet sizes, e.g. 1,4,16,64,256 (calibration: sample rates, e.g. 30,60,120)")  # fmt: skip
     p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run (default 10)")
@@ -37,11 +37,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.json is not None and args.json.exists() and not args.force:
         p.error(f"argument --json: {args.json} exists (use --force to overwrite)")
 
-    from groundstation.bench import calibration_bench, control_bench, link_bench, sitl_bench
+    from groundstation.bench import calibration_bench, control_bench, filter_bench, link_bench, sitl_bench
     from groundstation.bench.stats import machine
     from sitl.runner import write_json_atomic
 
-    modules = {"sitl": sitl_bench, "link": link_bench, "control": control_bench, "calibration": calibration_bench}
+    modules = {"sitl": sitl_bench, "link": link_bench, "control": control_bench, "calibration": calibration_bench,
+               "filter": filter_bench}  # fmt: skip
     module = modules[args.which]
     text, data = module.run(args.sizes or module.DEFAULT_SIZES, args.seconds, args.repeat)
     sys.stdout.write(text + "\n")

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from groundstation.calibration.session import SessionSource
     from groundstation.hands.recording import Recording
 
-SOURCES = "synthetic[:PRESET]"
+SOURCES = "synthetic[:PRESET], replay:FILE"
 
 
 def _speed(text: str) -> float:
@@ -77,6 +77,16 @@ def _source(spec: str, nuisance: str, seed: int) -> SessionSource:
         if name not in PRESETS:
             raise ValueError(f"--input synthetic:{name}: unknown subject (expected one of {', '.join(PRESETS)})")
         return SyntheticSource(preset(name, nuisance), seed)
+    if kind == "replay":
+        from groundstation.hands.recording import RecordingError
+        from groundstation.hands.sources.replay import ReplaySource
+
+        if not arg:
+            raise ValueError("--input replay:FILE: expected a recording file after 'replay:'")
+        try:
+            return ReplaySource(arg)
+        except RecordingError as e:
+            raise ValueError(str(e)) from None
     raise ValueError(f"--input {spec!r}: not available here (available: {SOURCES}; live hand trackers are "
                      "separate input sources)")  # fmt: skip
 
@@ -120,20 +130,26 @@ def main(argv: Sequence[str] | None = None) -> int:
             p.error(str(e))
         rec_path = args.from_recording
     else:
-        order = tuple(args.order.split(",")) if args.order else DEFAULT_ORDER
-        bad = [m for m in order if m not in MANEUVERS]
-        if bad:
-            p.error(f"argument --order: unknown maneuver {bad[0]!r} (expected {', '.join(MANEUVERS)})")
         try:
             source = _source(args.input, args.nuisance, args.seed)
         except ValueError as e:
             p.error(str(e))
+        replayed = getattr(source, "recording", None)
+        if args.order:
+            order = tuple(args.order.split(","))
+        elif replayed is not None:  # replay the recorded session's own schedule
+            order = tuple(m.name for m in replayed.maneuvers[: len(DEFAULT_ORDER)])
+        else:
+            order = DEFAULT_ORDER
+        bad = [m for m in order if m not in MANEUVERS]
+        if bad:
+            p.error(f"argument --order: unknown maneuver {bad[0]!r} (expected {', '.join(MANEUVERS)})")
         rdir = Path(args.recordings_dir) if args.recordings_dir else prof.recordings_dir(pdir)
         stamp = datetime.now(UTC).strftime("%Y-%m-%dT%H-%M-%S")
         rec_path = rdir / f"{name}-{stamp}.jsonl.gz"
         try:
             rec, models = _run_session(source, Schedule(order), rec_path, name, args, out)
-        except FileExistsRefused as e:
+        except (FileExistsRefused, ValueError) as e:
             p.error(str(e))
         except KeyboardInterrupt:
             out.write("\ncalibration cancelled; nothing saved but the partial recording\n")

@@ -6,16 +6,13 @@ when the newest frame is stale, the clutch is released, or nothing the profile n
 tracked.
 
 Engaging is bumpless: at that instant the mapping is re-centred on the current hand pose
-(velocity DoFs: this pose means no motion), and every position DoF is re-referenced to where
-the swarm's reference is now, so the swarm never jumps to wherever the hand happens to map.
+(velocity DoFs: this pose means no motion) and the leader commander re-references every
+position DoF to where the swarm's reference is now (``LeaderCommander.rereference``), so the
+swarm never jumps to wherever the hand happens to map and moves with the hand from there.
 Switching to hands from another source is an engage.
 """
 
 from __future__ import annotations
-
-from collections.abc import Callable
-
-import numpy as np
 
 from groundstation.calibration.mapping import ProfileMapper
 from groundstation.hands.clutch import Clutch
@@ -23,35 +20,17 @@ from groundstation.hands.frame import HandFrame
 from groundstation.hands.sources.base import HandSource
 from groundstation.swarm.leader import DofCommand, LeaderCommander
 
-DOFS = ("x", "y", "z", "s")
-
-
-def commander_reference(commander: LeaderCommander) -> Callable[[], np.ndarray]:
-    """The commander's reference as a normalised position command [x, y, z, s] (what a
-    position-mode command would have to be to leave the reference where it is)."""
-
-    def ref() -> np.ndarray:
-        cfg = commander.config
-        out = np.zeros(4)
-        for k, axis in enumerate((cfg.x, cfg.y, cfg.z)):
-            along = float(commander.view_to_enu[:, k] @ (commander.target - commander.origin))
-            out[k] = along / axis.gain
-        out[3] = (commander.spread - cfg.spread_nominal_m) / cfg.spread.gain
-        return out
-
-    return ref
-
 
 class HandPilot:
     def __init__(self, source: HandSource, mapper: ProfileMapper, clutch: Clutch | None = None,
-                 reference: Callable[[], np.ndarray] | None = None, stale_s: float = 0.25) -> None:  # fmt: skip
+                 commander: LeaderCommander | None = None, stale_s: float = 0.25) -> None:  # fmt: skip
         self.source = source
         self.mapper = mapper
         self.clutch = clutch or Clutch()
-        self.reference = reference or (lambda: np.zeros(4))
+        self.commander = commander  # re-referenced at each engage (the control loop's)
         self.stale_s = stale_s
-        self._offset = np.zeros(4)  # added to position DoFs since the last engage
         self._command: DofCommand | None = None
+        self._rereference = False
         self.engages = 0
         source.listeners.append(self._on_sample)
 
@@ -64,19 +43,14 @@ class HandPilot:
                 self.clutch.release()  # cannot re-centre on a hand it cannot see: stay released
                 engaged = False
             else:
-                self._offset = self.reference().copy()
+                self._rereference = True
                 self.engages += 1
         out = self.mapper.update(sample)
         cmd = self.mapper.command(out) if engaged else None
-        if cmd is None:
-            self._command = None
-            return
-        v = cmd.vector()
-        for k, d in enumerate(DOFS):
-            m = self.mapper.models.get(d)
-            if m is not None and m.mode == "position":
-                v[k] += self._offset[k]
-        self._command = DofCommand(float(v[0]), float(v[1]), float(v[2]), float(v[3]), t_s=cmd.t_s)
+        if cmd is not None and self._rereference and self.commander is not None:
+            self.commander.rereference(cmd)
+            self._rereference = False
+        self._command = cmd
 
     def __call__(self, now: float) -> DofCommand | None:
         cmd = self._command

@@ -64,6 +64,7 @@ class LeaderCommander:
         self.origin = np.asarray(origin_enu_m, dtype=float).copy()
         self.target = self.origin.copy()
         self.spread = config.spread_nominal_m
+        self.spread_origin = config.spread_nominal_m  # what a position-mode spread command of 0 means
         c, s = math.cos(config.heading_rad), math.sin(config.heading_rad)
         # View (right, forward, up) -> ENU, for an operator facing heading_rad from north.
         self.view_to_enu = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
@@ -83,11 +84,24 @@ class LeaderCommander:
                 vel += world_dir * axis.gain * v[k]
         self.target = self.target + vel * dt
         if cfg.spread.mode == "position":
-            self.spread = cfg.spread_nominal_m + cfg.spread.gain * v[3]
+            self.spread = self.spread_origin + cfg.spread.gain * v[3]
         else:
             self.spread += cfg.spread.gain * v[3] * dt
         self.spread = min(max(self.spread, cfg.spread_min_m), cfg.spread_max_m)
         return LeaderReference(self.target.copy(), vel, self.spread)
+
+    def rereference(self, cmd: DofCommand) -> None:
+        """Bumpless engage: move the origin of every position-mode DoF so that ``cmd`` maps to
+        where the reference is now (the swarm does not jump to wherever the command points)."""
+        cfg = self.config
+        v = np.clip(cmd.vector(), -1.0, 1.0)
+        for k, axis in enumerate((cfg.x, cfg.y, cfg.z)):
+            if axis.mode == "position":
+                world_dir = self.view_to_enu[:, k]
+                along = float(world_dir @ (self.target - self.origin))
+                self.origin = self.origin + world_dir * (along - axis.gain * v[k])
+        if cfg.spread.mode == "position":
+            self.spread_origin = self.spread - cfg.spread.gain * v[3]
 
     def hold_at(self, pos_enu_m: np.ndarray) -> None:
         """Stale input: the reference stops where the leader is."""

@@ -11,7 +11,8 @@ The mapping (:func:`landmarks_to_hand`), with the camera facing the operator:
   the wrist, in roughly the units of x) give the palm's shape in pixels; the mean ratio of
   three palm distances (wrist-index MCP, wrist-pinky MCP, index MCP-pinky MCP) to those of a
   nominal adult hand (:data:`PALM_TEMPLATE_MM`) gives millimetres per pixel, and with the focal
-  length the distance from the camera. A hand 10% larger than nominal reads 10% farther.
+  length the distance from the camera, refined with each landmark's own depth (perspective). A
+  hand 10% larger than nominal reads 10% closer to the camera (and 10% larger than it is).
 - Sensor frame (the recording contract's axes): x to the operator's right, y up, z toward the
   operator (away from the camera), origin at the camera, mm. Hands therefore sit at z of a
   few hundred mm, where a LEAP reports them near its own origin: profiles are per source.
@@ -48,10 +49,11 @@ from groundstation.hands.sources.base import Availability, HandSource
 
 WRIST, INDEX_MCP, MIDDLE_MCP, RING_MCP, PINKY_MCP = 0, 5, 9, 13, 17
 TIPS = (4, 8, 12, 16, 20)
-# A nominal adult right hand in its palm frame (x right, y out of the back, fingers -z), mm.
+# A nominal adult right hand in its palm frame (x right, y out of the back, fingers -z, the
+# middle finger's MCP straight ahead of the wrist, as the palm direction is defined), mm.
 PALM_TEMPLATE_MM = {
-    WRIST: (0.0, 0.0, 45.0), INDEX_MCP: (-30.0, 0.0, -45.0), MIDDLE_MCP: (-8.0, 0.0, -50.0),
-    RING_MCP: (12.0, 0.0, -47.0), PINKY_MCP: (30.0, 0.0, -40.0),
+    WRIST: (0.0, 0.0, 45.0), INDEX_MCP: (-24.0, 0.0, -45.0), MIDDLE_MCP: (0.0, 0.0, -50.0),
+    RING_MCP: (20.0, 0.0, -47.0), PINKY_MCP: (38.0, 0.0, -40.0),
 }  # fmt: skip
 SCALE_PAIRS = ((WRIST, INDEX_MCP), (WRIST, PINKY_MCP), (INDEX_MCP, PINKY_MCP))
 PINNED_MEDIAPIPE = "0.10.21"
@@ -78,14 +80,21 @@ def landmarks_to_hand(landmarks: np.ndarray, side: str, camera: CameraModel,
     lm = np.asarray(landmarks, dtype=float)
     W, H, f = camera.width_px, camera.height_px, camera.focal_px
     shape_px = lm * [W, H, W]
-    mm_per_px = float(np.mean([_template_length(a, b) / np.linalg.norm(shape_px[a] - shape_px[b])
+
+    def points(depth: float) -> np.ndarray:
+        """Landmarks in the sensor frame for a wrist ``depth`` mm from the camera (perspective:
+        each landmark's lateral offset scales with its own depth)."""
+        z = depth + shape_px[:, 2] * depth / f
+        return np.column_stack([(shape_px[:, 0] - W / 2) * z / f, -(shape_px[:, 1] - H / 2) * z / f, z])
+
+    # First guess from the palm's size in pixels, then refine: reconstructed lengths grow with
+    # the assumed depth, so scale the depth until the palm has the template's size.
+    depth = f * float(np.mean([_template_length(a, b) / np.linalg.norm(shape_px[a] - shape_px[b])
                                for a, b in SCALE_PAIRS]))  # fmt: skip
-    depth = f * mm_per_px  # distance of the wrist from the camera, mm
-    x = (shape_px[:, 0] - W / 2) * mm_per_px
-    y = -(shape_px[:, 1] - H / 2) * mm_per_px
-    z = depth + shape_px[:, 2] * mm_per_px
-    # Perspective: lateral offsets scale with each landmark's own depth.
-    pts = np.column_stack([x * z / depth, y * z / depth, z])
+    for _ in range(4):
+        pts = points(depth)
+        depth *= float(np.mean([_template_length(a, b) / np.linalg.norm(pts[a] - pts[b]) for a, b in SCALE_PAIRS]))
+    pts = points(depth)
     palm = pts[[WRIST, INDEX_MCP, MIDDLE_MCP, RING_MCP, PINKY_MCP]].mean(axis=0)
     a, b = pts[INDEX_MCP] - pts[WRIST], pts[PINKY_MCP] - pts[WRIST]
     normal = np.cross(a, b) if side == "right" else np.cross(b, a)

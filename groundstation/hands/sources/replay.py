@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
+from groundstation.calibration.schedule import Schedule
 from groundstation.hands.filter import HandFilterSettings
 from groundstation.hands.frame import HandFrame
 from groundstation.hands.recording import Recording, read_recording
@@ -31,6 +32,21 @@ class ReplaySource(HandSource):
     @classmethod
     def availability(cls) -> Availability:
         return Availability(True, "plays any recording v1 (--input replay:FILE)")
+
+    def session_frames(self, schedule: Schedule) -> Iterator[HandFrame]:
+        """The recorded hands on their own clock, for a calibration session showing ``schedule``
+        (which must be the recording's own: replaying hands against another schedule would
+        pair them with motions their operator never saw)."""
+        rec = self.recording
+        mine = [(m.name, m.dof, round(m.start_s, 6), round(m.end_s, 6)) for m in rec.maneuvers
+                if schedule.start_s <= m.start_s < schedule.duration_s]  # fmt: skip
+        shown = [(m.name, m.dof, round(m.start_s, 6), round(m.end_s, 6)) for m in schedule.maneuvers]
+        if mine != shown:
+            raise ValueError("replay: the recording's maneuvers are not this session's schedule "
+                             "(refit it with --from-recording instead)")  # fmt: skip
+        for i in range(len(rec)):
+            if schedule.start_s <= rec.track.t_s[i] < schedule.duration_s:
+                yield rec.track.frame(i, None)
 
     def frames(self) -> list[HandFrame]:
         rec = self.recording
