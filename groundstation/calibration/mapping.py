@@ -46,6 +46,7 @@ class ProfileMapper:
         self._offset = {d: 0.0 for d in self.models}  # position DoFs: re-centring of the value
         self._neutral = {d: m.neutral.copy() for d, m in self.models.items()}
         self._t: float | None = None
+        self._last_position: dict[str, float] = {}
         f = profile.filter
         self.filter = OneEuro(len(self.columns), f.min_cutoff_hz, f.beta, f.d_cutoff_hz) if smooth else None
 
@@ -108,11 +109,15 @@ class ProfileMapper:
         for d in DOFS:
             m = self.models.get(d)
             val = out.value[d]
-            if m is None or val is None:
-                # Untracked or untrusted: a position DoF stays at rest, a velocity DoF stops.
-                v[d] = 0.0
+            if m is None:
+                v[d] = 0.0  # untrusted: never commanded, stays where it is
+            elif val is None:
+                # Untracked: a position DoF holds its last value (not its rest: that would be a
+                # jump), a velocity DoF stops.
+                v[d] = self._last_position.get(d, 0.0) if m.mode == "position" else 0.0
             elif m.mode == "position":
                 v[d] = (val - m.rest) / m.range
+                self._last_position[d] = v[d]
             else:
                 v[d] = val / m.rate
         return DofCommand(v["x"], v["y"], v["z"], v["s"], t_s=out.t_s)

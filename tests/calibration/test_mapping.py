@@ -62,6 +62,25 @@ def test_a_lost_hand_gives_no_value_and_the_command_holds(common_profile: Profil
     assert cmd is not None and abs(cmd.z) < 0.15
 
 
+def test_a_position_dof_whose_hand_is_lost_holds_its_value_instead_of_returning_to_rest():
+    strategies = {"x": preset("common").strategies["x"], "z": preset("left-hand").strategies["z"]}
+    from groundstation.hands.sources.synthetic import Subject
+
+    profile = Profile("two", fit(record_session(Subject("two", strategies), Schedule(), seed=2)))
+    mapper = ProfileMapper(profile, smooth=False)
+    assert profile.dofs["x"].trusted and profile.dofs["z"].trusted
+    frames = _rest_frames()
+    mapper.update(frames[0])
+    moved = frames[1].right.palm_mm[0] + 80.0  # the right hand 80 mm right: x = +1 m
+    right = frames[1].right
+    shifted = type(right)((moved, *right.palm_mm[1:]), right.quat_wxyz,
+                          tuple((t[0] + 80.0, t[1], t[2]) for t in right.tips_mm))  # fmt: skip
+    held = mapper.command(mapper.update(HandFrame(0.1, shifted, frames[1].left)))
+    assert held is not None and held.x == pytest.approx(0.5, abs=0.1)  # 1 m of a 2 m range
+    lost = mapper.command(mapper.update(HandFrame(0.2, None, frames[2].left)))
+    assert lost is not None and lost.x == held.x  # the right hand is lost: x holds, z still flies
+
+
 def test_tare_recentres_on_the_operators_pose(common_profile: Profile):
     raised = _rest_frames(shift_mm=40.0)  # the operator rests their hand 4 cm higher today
     mapper = ProfileMapper(common_profile, smooth=False)
