@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from groundstation.calibration.session import SessionSource
     from groundstation.hands.recording import Recording
 
-SOURCES = "synthetic[:PRESET], replay:FILE"
+SOURCES = "synthetic[:PRESET], replay:FILE, leap, camera"
 
 
 def _speed(text: str) -> float:
@@ -87,8 +87,16 @@ def _source(spec: str, nuisance: str, seed: int) -> SessionSource:
             return ReplaySource(arg)
         except RecordingError as e:
             raise ValueError(str(e)) from None
-    raise ValueError(f"--input {spec!r}: not available here (available: {SOURCES}; live hand trackers are "
-                     "separate input sources)")  # fmt: skip
+    if kind in ("leap", "camera"):
+        from groundstation.calibration.session import LiveSessionSource
+        from groundstation.hands.sources.registry import SOURCES as LIVE
+
+        cls = LIVE[kind]
+        avail = cls.availability()
+        if not avail.ok:
+            raise ValueError(f"--input {kind}: not available here: {avail.reason}")
+        return LiveSessionSource(cls())  # type: ignore[arg-type]
+    raise ValueError(f"--input {spec!r}: unknown hand source (expected one of: {SOURCES}; see 'gs inputs')")
 
 
 def result_table(models: Mapping[str, DofModel]) -> str:
@@ -149,7 +157,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         rec_path = rdir / f"{name}-{stamp}.jsonl.gz"
         try:
             rec, models = _run_session(source, Schedule(order), rec_path, name, args, out)
-        except (FileExistsRefused, ValueError) as e:
+        except (FileExistsRefused, ValueError, RuntimeError) as e:
             p.error(str(e))
         except KeyboardInterrupt:
             out.write("\ncalibration cancelled; nothing saved but the partial recording\n")

@@ -8,6 +8,9 @@ repeated maneuvers, is written atomically under its final name and the partial f
 
 from __future__ import annotations
 
+import asyncio
+import queue
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -19,6 +22,7 @@ import numpy as np
 from groundstation.calibration.schedule import Schedule
 from groundstation.hands.frame import HandFrame, HandTrack
 from groundstation.hands.recording import Maneuver, Recording, RecordingWriter, write_recording
+from groundstation.hands.sources.base import HandSource
 from groundstation.hands.sources.synthetic import Subject, SyntheticOperator
 
 
@@ -53,6 +57,49 @@ class SyntheticSource:
         track = op.render(t, intent, segment)
         for i in range(len(t)):
             yield track.frame(i)
+
+
+class LiveSessionSource:
+    """A live hand source (a tracker) shown a schedule in real time: its frames are re-stamped
+    on the session clock. The source runs on its own asyncio loop in a thread for the session."""
+
+    def __init__(self, source: HandSource) -> None:
+        self.source = source
+        self.name = source.name
+
+    def session_frames(self, schedule: Schedule) -> Iterator[HandFrame]:
+        samples: queue.Queue[object] = queue.Queue()
+        loop = asyncio.new_event_loop()
+        self.source.listeners.append(samples.put)
+
+        def runner() -> None:
+            asyncio.set_event_loop(loop)
+            try:
+                loop.run_until_complete(self.source.start())
+            except Exception as e:  # reported on the session's side
+                samples.put(e)
+                return
+            loop.run_forever()
+
+        thread = threading.Thread(target=runner, name=f"{self.name}-session", daemon=True)
+        thread.start()
+        t0 = time.monotonic() - schedule.start_s
+        try:
+            while time.monotonic() - t0 < schedule.duration_s:
+                try:
+                    sample = samples.get(timeout=0.1)
+                except queue.Empty:
+                    continue
+                if isinstance(sample, Exception):
+                    raise RuntimeError(f"input {self.name}: {sample}") from sample
+                if isinstance(sample, HandFrame) and schedule.start_s <= sample.t_s - t0 < schedule.duration_s:
+                    yield HandFrame(sample.t_s - t0, sample.right, sample.left)
+        finally:
+            self.source.listeners.remove(samples.put)
+            if loop.is_running():
+                asyncio.run_coroutine_threadsafe(self.source.stop(), loop).result(timeout=3.0)
+                loop.call_soon_threadsafe(loop.stop)
+            thread.join(timeout=3.0)
 
 
 @dataclass(frozen=True)

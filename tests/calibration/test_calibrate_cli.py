@@ -81,7 +81,8 @@ def test_profile_list_show_evaluate_and_plot(session):
 
 BAD = [
     (["calibrate", "--profile", "a b"], "profile name 'a b'"),
-    (["calibrate", "--profile", "x", "--input", "leap"], "--input 'leap': not available here"),
+    (["calibrate", "--profile", "x", "--input", "leap"], "--input leap: not available here: Ultraleap"),
+    (["calibrate", "--profile", "x", "--input", "kinect"], "--input 'kinect': unknown hand source"),
     (["calibrate", "--profile", "x", "--input", "synthetic:nobody"], "unknown subject"),
     (["calibrate", "--profile", "x", "--order", "right,sideways"], "unknown maneuver 'sideways'"),
     (["calibrate", "--profile", "x", "--speed", "-1"], "--speed"),

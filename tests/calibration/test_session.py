@@ -59,3 +59,26 @@ def test_an_interrupted_session_keeps_its_partial_stream(tmp_path: Path):
     partial = session.abort()
     assert partial is not None and partial.exists() and not path.exists()
     assert len(read_recording(partial, partial=True)) == len(session.frames)
+
+
+def test_a_live_tracker_is_recorded_on_the_session_clock(tmp_path: Path):
+    from groundstation.calibration.schedule import ScheduleConfig
+    from groundstation.calibration.session import LiveSessionSource
+    from groundstation.hands.sources.live_synthetic import SyntheticLiveSource
+    from groundstation.hands.sources.synthetic import preset
+
+    schedule = Schedule(("right",), ScheduleConfig(lead_in_s=0.3, rest_s=0.2, move_s=0.5, hold_s=0.2))
+    rest = schedule.rest()
+
+    def intent(t: float) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros(4), np.zeros(4)
+
+    tracker = SyntheticLiveSource(preset("common", rate_hz=60.0), intent)
+    live = LiveSessionSource(tracker)
+    session = Session(live, tmp_path / "live.jsonl.gz", {}, speed=1.0)
+    session.run(schedule)
+    rec = session.finish()
+    assert not tracker.running and not tracker.listeners  # stopped and detached after the session
+    assert 0.0 <= rec.track.t_s[0] < 0.1 and rec.track.t_s[-1] < schedule.duration_s
+    assert abs(len(rec) - 60 * schedule.duration_s) < 15  # the tracker's rate, in real time
+    assert np.allclose(rec.target[0], rest)
