@@ -45,16 +45,7 @@ class SyntheticSource:
     def session_frames(self, schedule: Schedule) -> Iterator[HandFrame]:
         op = SyntheticOperator(self.subject, self.seed + int(schedule.start_s * 1000))
         t = schedule.start_s + op.times(schedule.duration_s - schedule.start_s)
-        rest = schedule.rest()
-
-        def intent(tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            pos, vel = schedule.target(tt)
-            return pos - rest, vel
-
-        segment = np.zeros(len(t), dtype=int)
-        for k, m in enumerate(schedule.maneuvers):
-            segment[(t >= m.start_s) & (t < m.end_s + 1.0)] = k + 1
-        track = op.render(t, intent, segment)
+        track = op.imitate(schedule, t)
         for i in range(len(t)):
             yield track.frame(i)
 

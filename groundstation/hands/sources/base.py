@@ -103,6 +103,25 @@ class Source(ABC):
         return SourceHealth(self.name, self.running, rate, tracked, conf, age, self.error)
 
 
+class TaskSource(Source):
+    """A source whose samples come from a task on the asyncio loop (:meth:`_run`)."""
+
+    _task: asyncio.Task[None] | None = None
+
+    async def start(self) -> None:
+        await super().start()
+        self._task = asyncio.create_task(self._run())
+
+    async def stop(self) -> None:
+        await super().stop()
+        if self._task is not None:
+            self._task.cancel()
+            await asyncio.gather(self._task, return_exceptions=True)
+
+    @abstractmethod
+    async def _run(self) -> None: ...
+
+
 class HandSource(Source):
     """A source of hand frames, with an optional One-Euro filter on the raw geometry."""
 

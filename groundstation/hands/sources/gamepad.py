@@ -22,7 +22,7 @@ from typing import Any
 
 import yaml
 
-from groundstation.hands.sources.base import Availability, Source
+from groundstation.hands.sources.base import Availability, TaskSource
 from groundstation.swarm.leader import DofCommand
 
 DOF_NAMES = ("x", "y", "z", "s")
@@ -98,7 +98,7 @@ class GamepadMapping:
         return DofCommand(v["x"], v["y"], v["z"], v["s"], t_s=t_s), pressed
 
 
-class GamepadSource(Source):
+class GamepadSource(TaskSource):
     name = "gamepad"
     kind = "dof"
 
@@ -109,7 +109,6 @@ class GamepadSource(Source):
         self.index = index
         self.rate_hz = rate_hz
         self.pressed: frozenset[str] = frozenset()
-        self._task: asyncio.Task[None] | None = None
 
     @classmethod
     def availability(cls) -> Availability:
@@ -131,13 +130,6 @@ class GamepadSource(Source):
         if not avail.ok:
             raise RuntimeError(avail.reason)
         await super().start()
-        self._task = asyncio.create_task(self._run())
-
-    async def stop(self) -> None:
-        await super().stop()
-        if self._task is not None:
-            self._task.cancel()
-            await asyncio.gather(self._task, return_exceptions=True)
 
     async def _run(self) -> None:
         import pygame

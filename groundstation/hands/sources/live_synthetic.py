@@ -16,13 +16,13 @@ from collections.abc import Callable
 import numpy as np
 
 from groundstation.hands.filter import HandFilterSettings
-from groundstation.hands.sources.base import Availability, HandSource
+from groundstation.hands.sources.base import Availability, HandSource, TaskSource
 from groundstation.hands.sources.synthetic import Subject, SyntheticOperator
 
 Intent = Callable[[float], tuple[np.ndarray, np.ndarray]]
 
 
-class SyntheticLiveSource(HandSource):
+class SyntheticLiveSource(HandSource, TaskSource):
     name = "synthetic"
 
     def __init__(self, subject: Subject, intent: Intent, seed: int = 0,
@@ -34,7 +34,6 @@ class SyntheticLiveSource(HandSource):
         self.operator = SyntheticOperator(subject, seed)
         self._hist_t: list[float] = []
         self._hist: list[tuple[np.ndarray, np.ndarray]] = []
-        self._task: asyncio.Task[None] | None = None
 
     @classmethod
     def availability(cls) -> Availability:
@@ -61,16 +60,6 @@ class SyntheticLiveSource(HandSource):
             self._hist.pop(0)
         track = self.operator.render(np.array([t]), self._intent_at)
         self.publish(track.frame(0))
-
-    async def start(self) -> None:
-        await super().start()
-        self._task = asyncio.create_task(self._run())
-
-    async def stop(self) -> None:
-        await super().stop()
-        if self._task is not None:
-            self._task.cancel()
-            await asyncio.gather(self._task, return_exceptions=True)
 
     async def _run(self) -> None:
         period = 1.0 / self.subject.rate_hz

@@ -11,10 +11,10 @@ from groundstation.calibration.schedule import Schedule
 from groundstation.hands.filter import HandFilterSettings
 from groundstation.hands.frame import HandFrame
 from groundstation.hands.recording import Recording, read_recording
-from groundstation.hands.sources.base import Availability, HandSource
+from groundstation.hands.sources.base import Availability, HandSource, TaskSource
 
 
-class ReplaySource(HandSource):
+class ReplaySource(HandSource, TaskSource):
     name = "replay"
 
     def __init__(self, recording: Recording | str | Path, speed: float = 1.0, loop: bool = False,
@@ -27,7 +27,6 @@ class ReplaySource(HandSource):
         self.speed = speed
         self.loop = loop
         self.finished = asyncio.Event()
-        self._task: asyncio.Task[None] | None = None
 
     @classmethod
     def availability(cls) -> Availability:
@@ -53,14 +52,8 @@ class ReplaySource(HandSource):
         return [rec.track.frame(i, None) for i in range(len(rec))]
 
     async def start(self) -> None:
+        self.finished.clear()
         await super().start()
-        self._task = asyncio.create_task(self._run())
-
-    async def stop(self) -> None:
-        await super().stop()
-        if self._task is not None:
-            self._task.cancel()
-            await asyncio.gather(self._task, return_exceptions=True)
 
     async def _run(self) -> None:
         frames = self.frames()

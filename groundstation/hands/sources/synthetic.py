@@ -175,6 +175,20 @@ class SyntheticOperator:
             track.confidence[h][present] = rng.uniform(0.85, 1.0, size=int(present.sum()))
         return track
 
+    def imitate(self, schedule: Schedule, t: np.ndarray) -> HandTrack:
+        """Hands at ``t`` imitating ``schedule``: each maneuver (and the second after it, while
+        the operator catches up) is one repetition with its own amplitude."""
+        rest = schedule.rest()
+
+        def intent(tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            pos, vel = schedule.target(tt)
+            return pos - rest, vel
+
+        segment = np.zeros(len(t), dtype=int)
+        for k, m in enumerate(schedule.maneuvers):
+            segment[(t >= m.start_s) & (t < m.end_s + 1.0)] = k + 1
+        return self.render(t, intent, segment)
+
     def _drift(self, t: np.ndarray, hand: str) -> np.ndarray:
         """(n, 3) posture drift: an Ornstein-Uhlenbeck wander around the rest pose (a resting
         hand creeps away and back, but stays within reach), intensity drift_mm_per_sqrt_s. Each
@@ -226,16 +240,7 @@ def record_session(subject: Subject, schedule: Schedule, seed: int = 0) -> Recor
     """The recording of ``subject`` imitating ``schedule`` (what a calibration session saves)."""
     op = SyntheticOperator(subject, seed)
     t = op.times(schedule.duration_s)
-    rest = schedule.rest()
-
-    def intent(tt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pos, vel = schedule.target(tt)
-        return pos - rest, vel
-
-    segment = np.zeros(len(t), dtype=int)
-    for k, m in enumerate(schedule.maneuvers):
-        segment[(t >= m.start_s) & (t < m.end_s + 1.0)] = k + 1
-    track = op.render(t, intent, segment)
+    track = op.imitate(schedule, t)
     target, _ = schedule.target(t)
     strategies = {d: _describe(st) for d, st in subject.strategies.items()}
     meta = {"subject": subject.name, "seed": seed, "strategies": strategies}
