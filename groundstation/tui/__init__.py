@@ -1,0 +1,1 @@
+"""The Textual TUI: the flight screen (gs demo, gs fly) and its widgets."""
