@@ -1,0 +1,124 @@
+"""The flight screen's widgets; each renders from a :class:`FlightView`."""
+
+from __future__ import annotations
+
+import numpy as np
+from rich.text import Text
+from textual.widgets import DataTable, RichLog, Static
+
+from groundstation.tui.canvas import Bounds, Scene, render
+from groundstation.tui.view import FlightView
+
+
+class SwarmPlot(Static):
+    """Top view (east-north) or side view (north-altitude) of the swarm and the course."""
+
+    DEFAULT_CSS = "SwarmPlot { border: round $accent; height: 1fr; }"
+
+    def __init__(self, side: bool = False, **kwargs: object) -> None:
+        super().__init__(**kwargs)  # type: ignore[arg-type]
+        self.side = side
+        self.border_title = "side: north / altitude" if side else "top: east / north"
+
+    def show(self, view: FlightView) -> None:
+        w, h = max(10, self.size.width - 2), max(4, self.size.height - 2)
+        pos, vel = view.positions(), view.velocities()
+        if self.side:
+            uv, vv = pos[:, [1, 2]], vel[:, [1, 2]]
+            segs = [((a[1], a[2]), (b[1], b[2])) for a, b in view.gates]
+            circles = [(n, u, r) for _, n, u, r in view.spheres]
+        else:
+            uv, vv = pos[:, :2], vel[:, :2]
+            segs = [((a[0], a[1]), (b[0], b[1])) for a, b in view.gates]
+            circles = [(e, n, r) for e, n, _, r in view.spheres]
+        pts = [uv, np.array([p for seg in segs for p in seg]).reshape(-1, 2)]
+        allpts = np.vstack([p for p in pts if len(p)]) if any(len(p) for p in pts) else np.zeros((1, 2))
+        bounds = Bounds.around(allpts[:, 0], allpts[:, 1])
+        leader = next((i for i, v in enumerate(view.vehicles) if v.role == "leader"), 0)
+        scene = Scene(uv, vv, leader, [v.lost for v in view.vehicles], segs, circles)
+        lines = render(scene, bounds, w, h)
+        out = Text()
+        for k, line in enumerate(lines):
+            out.append_text(line)
+            if k < len(lines) - 1:
+                out.append("\n")
+        self.update(out)
+
+
+class VehicleTable(DataTable[str]):
+    DEFAULT_CSS = "VehicleTable { height: auto; max-height: 12; }"
+    COLUMNS = ("id", "role", "mode", "arm", "alt m", "m/s", "bat %", "hb s", "loss", "sp Hz")
+
+    def on_mount(self) -> None:
+        self.cursor_type = "row"
+        self.add_columns(*self.COLUMNS)
+
+    def show(self, view: FlightView) -> None:
+        rows = []
+        for v in view.vehicles:
+            rows.append((str(v.sysid), ("LEAD" if v.role == "leader" else "foll") + (" LOST" if v.lost else ""),
+                         v.mode, "yes" if v.armed else "no", f"{v.altitude_m:5.1f}", f"{v.speed_mps:4.1f}",
+                         "-" if v.battery_pct is None else f"{v.battery_pct:3.0f}", f"{v.heartbeat_age_s:3.1f}",
+                         f"{v.packet_loss:4.0%}", f"{v.setpoint_hz:4.0f}"))  # fmt: skip
+        if self.row_count != len(rows):
+            self.clear()
+            for r in rows:
+                self.add_row(*r, key=r[0])
+            return
+        for r in rows:
+            for c, value in enumerate(r):
+                self.update_cell(r[0], self.ordered_columns[c].key, value)
+
+
+class DofPanel(Static):
+    """Four bars: the commanded DoFs, their mode (P position / V velocity) and the input state."""
+
+    DEFAULT_CSS = "DofPanel { border: round $accent; width: 1fr; height: 8; }"
+    NAMES = ("x right", "y fwd", "z up", "spread")
+
+    def show(self, view: FlightView) -> None:
+        width = max(6, self.size.width - 22)
+        out = Text()
+        for k, (name, value, mode) in enumerate(zip(self.NAMES, view.dof, view.dof_modes, strict=True)):
+            half = width // 2
+            n = round(min(1.0, abs(value)) * half)
+            bar = [" "] * width
+            for i in range(n):
+                bar[half + i if value >= 0 else half - 1 - i] = "█"
+            bar[half] = "|" if n == 0 else bar[half]
+            out.append(f"{name:8s} {mode} ")
+            out.append("".join(bar), style="cyan")
+            out.append(f" {value:+.2f}")
+            if k < 3:
+                out.append("\n")
+        conf = "" if view.confidence is None else f" conf {view.confidence:.2f}"
+        clutch = f"  clutch {view.clutch}" if view.clutch else ""
+        held = "  HOLD" if view.held else ""
+        out.append(f"\n{view.source}: {view.tracking or '-'}{conf}{clutch}{held}")
+        self.update(out)
+
+
+class AlertLog(RichLog):
+    DEFAULT_CSS = "AlertLog { border: round $warning; width: 1fr; height: 8; }"
+
+    def show(self, view: FlightView) -> None:
+        for a in view.alerts:
+            self.write(a)
+
+
+class StatusBar(Static):
+    DEFAULT_CSS = "StatusBar { height: 1; background: $boost; }"
+
+    def show(self, view: FlightView) -> None:
+        parts = [f"loop {view.loop_rate_hz:4.1f} Hz", f"jitter p99 {view.jitter_p99_ms:.2f} ms",
+                 f"latency p99 {view.latency_p99_ms:.2f} ms", f"tlog {view.tlog or '-'}",
+                 f"rec {view.recording or 'off'}"]  # fmt: skip
+        self.update("  ".join(parts))
+
+
+class KillBanner(Static):
+    DEFAULT_CSS = "KillBanner { height: 1; background: red; color: white; text-style: bold; display: none; }"
+
+    def show(self, view: FlightView) -> None:
+        self.display = bool(view.kill_warning)
+        self.update(view.kill_warning)
