@@ -34,7 +34,7 @@ def _tick_us(n: int, reps: int, rng: np.random.Generator) -> float:
     spread = SpreadController(rules.k_coh)
     t0 = time.perf_counter()
     for _ in range(reps):
-        acc, _ = reynolds.accelerations(pos, vel, rules, leader=0, k_sep=spread.k_sep(2.0, n))
+        acc = reynolds.rule_accelerations(pos, vel, rules, leader=0, k_sep=spread.k_sep(2.0, n))
         cmd = reynolds.velocity_commands(prev, acc, 0.02, rules)
         prev, _ = safety.apply(pos, vel, cmd, prev, 0.02, limits)
     return (time.perf_counter() - t0) / reps * 1e6

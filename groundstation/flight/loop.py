@@ -124,7 +124,7 @@ class SwarmLoop:
         # Followers: Reynolds from what they sense; the leader counts as a neighbour.
         alive = ~lost
         k_sep = self.spread_ctl.k_sep(ref.spread_m, int(alive.sum()))
-        acc, _ = reynolds.accelerations(pos[alive], vel[alive], self.rules, leader=0, k_sep=k_sep)
+        acc = reynolds.rule_accelerations(pos[alive], vel[alive], self.rules, leader=0, k_sep=k_sep)
         follower_cmd = reynolds.velocity_commands(self.prev_cmd[alive], acc, self.dt, self.rules)
         idx = np.nonzero(alive)[0]
         cmd[idx[1:]] = follower_cmd[1:]

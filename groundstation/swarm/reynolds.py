@@ -19,8 +19,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
-from groundstation.swarm.neighbours import neighbour_sets
+from groundstation.swarm.neighbours import edges_to_table, neighbour_edges
 
 EPS_M = 1e-6
 
@@ -53,36 +54,98 @@ def accelerations(
     leader: int | None = None,
     k_sep: np.ndarray | float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Rule accelerations ``(N, 3)`` for all agents and the neighbour index array used.
+    """Rule accelerations ``(N, 3)`` for all agents and the neighbour index table used.
 
     ``k_sep`` may be given per agent (spread control modulates it). Agents with no neighbour
     get zero. Coincident agents get no separation direction from each other (no NaN).
     """
+    acc, a, b, mutual = _rules(pos, vel, params, leader, k_sep)
+    rows, cols = (np.concatenate([a, b]), np.concatenate([b, a])) if mutual else (a, b)
+    return acc, edges_to_table(rows, cols, pos.shape[0])
+
+
+def rule_accelerations(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    params: ReynoldsParams,
+    leader: int | None = None,
+    k_sep: np.ndarray | float | None = None,
+) -> np.ndarray:
+    """As :func:`accelerations`, without building the neighbour table (what a control tick needs)."""
+    return _rules(pos, vel, params, leader, k_sep)[0]
+
+
+def _sensed(pos: np.ndarray, vel: np.ndarray, params: ReynoldsParams) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Who senses whom: ``(a, b, mutual)``; a[e] senses b[e], and b[e] senses a[e] too if mutual.
+
+    Within a plain sensing radius sensing is mutual, so each pair is listed once (i < j) and its
+    terms are computed once for both agents; k-nearest and field of view are one-way edges.
+    """
+    if params.k_nearest is None and (params.fov_deg is None or params.fov_deg >= 360.0):
+        if pos.shape[0] < 2:
+            empty = np.zeros(0, dtype=np.intp)
+            return empty, empty, True
+        pairs = cKDTree(pos).query_pairs(params.sensing_radius_m, output_type="ndarray")
+        a = np.ascontiguousarray(pairs[:, 0], dtype=np.intp)
+        b = np.ascontiguousarray(pairs[:, 1], dtype=np.intp)
+        return a, b, True
+    rows, cols = neighbour_edges(pos, params.sensing_radius_m, params.k_nearest, vel, params.fov_deg)
+    return rows, cols, False
+
+
+def _rules(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    params: ReynoldsParams,
+    leader: int | None,
+    k_sep: np.ndarray | float | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """The three rules over neighbour pairs: per-agent sums are weighted ``bincount`` calls, so
+    the cost is linear in the number of pairs, with no per-agent loop. Per-pair vectors are held
+    axis-major, ``(3, pairs)`` (numpy is slow over a trailing axis of length 3)."""
     n = pos.shape[0]
-    nb = neighbour_sets(pos, params.sensing_radius_m, params.k_nearest, vel, params.fov_deg)
-    acc = np.zeros((n, 3))
-    if nb.shape[1] == 0:
-        return acc, nb
-    mask = nb >= 0
-    count = mask.sum(axis=1)
-    safe = np.where(mask, nb, 0)
-    r = pos[safe] - pos[:, None, :]  # (N, K, 3): r_ij = p_j - p_i
-    r = np.where(mask[..., None], r, 0.0)
-    if params.planar:
-        r[..., 2] = 0.0
-    dist = np.linalg.norm(r, axis=2)
-    unit = np.where((dist > EPS_M)[..., None], r / np.maximum(dist, EPS_M)[..., None], 0.0)
-    dv = np.where(mask[..., None], vel[safe] - vel[:, None, :], 0.0)
-    if params.planar:
-        dv[..., 2] = 0.0
-    inv = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0)[:, None]
-    ksep = params.k_sep if k_sep is None else np.broadcast_to(np.asarray(k_sep, dtype=float), (n,))[:, None]
-    acc = params.k_coh * r.sum(axis=1) * inv - ksep * unit.sum(axis=1) * inv + params.k_ali * dv.sum(axis=1) * inv
+    a, b, mutual = _sensed(pos, vel, params)
+    acc = np.zeros((n, 3)) if len(a) == 0 else _neighbour_terms(pos, vel, params, k_sep, a, b, mutual)
     if leader is not None and params.k_mig > 0:
         acc += params.k_mig * (pos[leader] - pos) * ([1.0, 1.0, 0.0] if params.planar else 1.0)
     if leader is not None:
         acc[leader] = 0.0
-    return acc, nb
+    return acc, a, b, mutual
+
+
+def _neighbour_terms(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    params: ReynoldsParams,
+    k_sep: np.ndarray | float | None,
+    a: np.ndarray,
+    b: np.ndarray,
+    mutual: bool,
+) -> np.ndarray:
+    n = pos.shape[0]
+    pt, vt = np.ascontiguousarray(pos.T), np.ascontiguousarray(vel.T)
+    r = pt.take(b, axis=1) - pt.take(a, axis=1)  # r_ab = p_b - p_a
+    dv = vt.take(b, axis=1) - vt.take(a, axis=1)
+    if params.planar:
+        r[2] = 0.0
+        dv[2] = 0.0
+    dist = np.sqrt(np.einsum("de,de->e", r, r))
+    # Separation along -r/|r|: its coefficient on r, zero for coincident agents.
+    inv = np.where(dist > EPS_M, -1.0 / np.maximum(dist, EPS_M), 0.0)
+    ks = np.full(n, params.k_sep) if k_sep is None else np.broadcast_to(np.asarray(k_sep, dtype=float), (n,))
+    # The term a sees from b; b sees the same with r and dv reversed (and its own k_sep).
+    term_a = r * (params.k_coh + ks.take(a) * inv) + params.k_ali * dv
+    total = np.empty((3, n))
+    if mutual:
+        term_b = r * (params.k_coh + ks.take(b) * inv) + params.k_ali * dv
+        for axis in range(3):
+            total[axis] = np.bincount(a, term_a[axis], minlength=n) - np.bincount(b, term_b[axis], minlength=n)
+        count = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
+    else:
+        for axis in range(3):
+            total[axis] = np.bincount(a, term_a[axis], minlength=n)
+        count = np.bincount(a, minlength=n)
+    return total.T / np.maximum(count, 1)[:, None]
 
 
 def velocity_commands(vel: np.ndarray, acc: np.ndarray, dt: float, params: ReynoldsParams) -> np.ndarray:

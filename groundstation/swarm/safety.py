@@ -71,6 +71,102 @@ def _bound_box(
     return out
 
 
+def _separate(
+    out: np.ndarray,
+    vel: np.ndarray,
+    others: np.ndarray,
+    n: int,
+    keep_of: np.ndarray,
+    limits: SafetyLimits,
+    report: SafetyReport,
+    touched: np.ndarray,
+) -> np.ndarray:
+    """Remove the closing speed between vehicles (rows < n of ``others``) and static points
+    (rows >= n) that braking could no longer absorb before d_keep, and push apart pairs already
+    inside it. Marks the vehicles it corrected in ``touched``.
+
+    Per-pair vectors are held axis-major, ``(3, pairs)``, so every numpy operation runs over a
+    long contiguous row (a trailing axis of length 3 makes numpy crawl).
+    """
+    m = others.shape[0]
+    speed_cmd = np.sqrt(np.einsum("nd,nd->n", out, out))
+    speed_vel = np.sqrt(np.einsum("nd,nd->n", vel, vel))
+    # No pair can close faster by command than twice the fastest vehicle (by command or motion).
+    fastest = min(limits.max_speed_mps, float(max(speed_cmd.max(), speed_vel.max())))
+    # A pair needs attention when it is too close or when the closing speed that braking can
+    # still absorb in its free distance (``allowed`` below) is under 2 * fastest, i.e. when the
+    # free distance is under ``free_max``; the free distance is the gap less d_keep less what
+    # the closing motion now (at most 2 * the fastest actual speed) covers in the response time.
+    # No pair beyond ``reach`` can need attention, so the KD-tree query stops there.
+    free_max = max((2 * fastest) ** 2 / (2 * limits.max_accel_mps2), fastest * limits.horizon_s)
+    reach = float(keep_of.max()) + limits.margin_m + 2 * float(speed_vel.max()) * limits.response_s + free_max
+    pairs = cKDTree(others).query_pairs(reach * (1 + 1e-9) + 1e-9, output_type="ndarray")
+    if len(pairs) and m > n:
+        pairs = pairs.take(np.nonzero(pairs[:, 0] < n)[0], axis=0)  # i < j: obstacle pairs have i >= n
+    if len(pairs) == 0:
+        return out
+    i = np.ascontiguousarray(pairs[:, 0], dtype=np.intp)
+    j = np.ascontiguousarray(pairs[:, 1], dtype=np.intp)
+    static_j = j >= n  # an obstacle does not move: agent i takes the whole correction
+    d_keep = np.where(static_j, keep_of[j], limits.min_separation_m) + limits.margin_m
+    at = np.ascontiguousarray(others.T)
+    r = at.take(j, axis=1) - at.take(i, axis=1)
+    dist = np.sqrt(np.einsum("de,de->e", r, r))
+    report.closest_m = float(dist.min())
+    unit = r / np.maximum(dist, 1e-9)
+    moving = np.zeros((3, m))  # velocities of vehicles, then static points (zero)
+    moving[:, :n] = vel.T
+    closing_now = np.einsum("de,de->e", moving.take(i, axis=1) - moving.take(j, axis=1), unit)
+    # Distance still free once the vehicles' own response lag has been used up, and the
+    # closing speed that braking at the acceleration limit can still absorb in it.
+    room = np.maximum(dist - d_keep - np.maximum(closing_now, 0.0) * limits.response_s, 0.0)
+    allowed = np.minimum(np.sqrt(2 * limits.max_accel_mps2 * room), room / limits.horizon_s * 2)
+    too_close = dist < d_keep
+    # Pairs that no command within the speed limit could bring too close drop out here.
+    live = np.nonzero(too_close | (allowed < 2 * fastest))[0]
+    if len(live) == 0:
+        return out
+    i, j, static_j, too_close = i.take(live), j.take(live), static_j.take(live), too_close.take(live)
+    d_keep, dist, allowed = d_keep.take(live), dist.take(live), allowed.take(live)
+    unit = unit.take(live, axis=1)
+    push = np.where(too_close, limits.push_gain_per_s * (d_keep - dist), 0.0)
+    share_i = np.where(static_j, 1.0, 0.5)
+    share_j = 1.0 - share_i
+    acted = np.zeros(len(i), dtype=bool)
+    moving[:, :n] = out.T
+    pushed = push > 0.0
+    # A few Jacobi passes: one vehicle's correction can close it on a third. A pair cannot close
+    # faster than the sum of its two vehicles' speeds, so only pairs where that sum exceeds the
+    # allowed closing speed (or that are pushed apart) are evaluated in full.
+    for k in range(8):
+        speed = np.sqrt(np.einsum("dm,dm->m", moving, moving))
+        can = speed.take(i) + speed.take(j) > allowed
+        if k == 0:
+            can |= pushed
+        cand = np.nonzero(can)[0]
+        ic, jc = i.take(cand), j.take(cand)
+        closing_cmd = np.einsum("de,de->e", moving.take(ic, axis=1) - moving.take(jc, axis=1), unit.take(cand, axis=1))
+        excess = np.maximum(np.maximum(closing_cmd, 0.0) - allowed.take(cand), 0.0)
+        if k == 0:
+            excess += push.take(cand)  # the push is applied once
+        hit = np.nonzero(excess > 1e-9)[0]
+        if len(hit) == 0:
+            break
+        now = cand.take(hit)
+        acted[now] = True
+        ia, ja, ex = ic.take(hit), jc.take(hit), excess.take(hit)
+        wi, wj = -ex * share_i.take(now), ex * share_j.take(now)
+        fix = unit.take(now, axis=1)
+        for axis in range(3):  # bincount sums per vehicle far faster than np.add.at
+            moving[axis, :n] += (
+                np.bincount(ia, wi * fix[axis], minlength=m) + np.bincount(ja, wj * fix[axis], minlength=m)
+            )[:n]
+    report.separation += int(acted.sum())
+    touched[i[acted]] = True
+    touched[j[acted & ~static_j]] = True
+    return np.ascontiguousarray(moving[:, :n].T)
+
+
 def apply(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -116,58 +212,8 @@ def apply(
     keep_of = np.full(m, limits.min_separation_m)
     if m > n and obstacle_keep_m is not None:
         keep_of[n:] = obstacle_keep_m
-    if m >= 2:
-        # No pair can close faster than twice the fastest vehicle (by command or by motion).
-        fastest = min(
-            limits.max_speed_mps, float(max(np.linalg.norm(out, axis=1).max(), np.linalg.norm(vel, axis=1).max()))
-        )
-        reach = float(keep_of.max()) + limits.margin_m + 2 * fastest * (limits.horizon_s + limits.response_s)
-        pairs = cKDTree(others).query_pairs(reach, output_type="ndarray")
-        pairs = pairs[pairs[:, 0] < n] if len(pairs) else pairs
-        if len(pairs):
-            i, j = pairs[:, 0], pairs[:, 1]
-            d_keep = np.where(j >= n, keep_of[j], limits.min_separation_m) + limits.margin_m
-            r = others[j] - others[i]
-            dist = np.linalg.norm(r, axis=1)
-            report.closest_m = float(dist.min())
-            unit = r / np.maximum(dist, 1e-9)[:, None]
-            other_actual = np.vstack([vel, np.zeros((m - n, 3))])
-            closing_now = -((other_actual[j] - other_actual[i]) * unit).sum(axis=1)
-            # Distance still free once the vehicles' own response lag has been used up, and the
-            # closing speed that braking at the acceleration limit can still absorb in it.
-            room = np.maximum(dist - d_keep - np.maximum(closing_now, 0.0) * limits.response_s, 0.0)
-            allowed = np.minimum(np.sqrt(2 * limits.max_accel_mps2 * room), room / limits.horizon_s * 2)
-            too_close = dist < d_keep
-            # Pairs that no command within the speed limit could bring too close drop out here.
-            live = too_close | (allowed < 2 * fastest)
-            if not live.all():
-                i, j, d_keep, dist, unit, allowed, too_close = (
-                    a[live] for a in (i, j, d_keep, dist, unit, allowed, too_close)
-                )
-            push = np.where(too_close, limits.push_gain_per_s * (d_keep - dist), 0.0)
-            static_j = j >= n  # an obstacle does not move: agent i takes the whole correction
-            share_i = np.where(static_j, 1.0, 0.5)[:, None]
-            acted = np.zeros(len(i), dtype=bool)
-            # A few Gauss-Seidel passes: one vehicle's correction can close it on a third.
-            for _ in range(8):
-                other_vel = np.vstack([out, np.zeros((m - n, 3))])
-                closing_cmd = -((other_vel[j] - other_vel[i]) * unit).sum(axis=1)
-                excess = np.maximum(np.maximum(closing_cmd, 0.0) - allowed, 0.0) + push
-                push = np.zeros_like(push)  # the push is applied once
-                now = excess > 1e-9
-                if not now.any():
-                    break
-                acted |= now
-                fix = excess[:, None] * unit
-                delta = np.empty((m, 3))
-                for axis in range(3):  # bincount sums per vehicle far faster than np.add.at
-                    delta[:, axis] = np.bincount(i, -fix[:, axis] * share_i[:, 0], minlength=m) + np.bincount(
-                        j, fix[:, axis] * (1 - share_i[:, 0]), minlength=m
-                    )
-                out = out + delta[:n]
-            report.separation += int(acted.sum())
-            touched[i[acted]] = True
-            touched[j[acted & ~static_j]] = True
+    if m >= 2 and n >= 1:
+        out = _separate(out, vel, others, n, keep_of, limits, report, touched)
 
     # Speed, then acceleration (change of command).
     speed = np.linalg.norm(out, axis=1)
