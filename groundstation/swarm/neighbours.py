@@ -11,6 +11,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 
+def kd_tree(points: np.ndarray) -> cKDTree:
+    """A KD-tree for one tick's queries: unbalanced, uncompacted nodes build about twice as fast
+    and answer the radius queries of a swarm no slower."""
+    return cKDTree(points, balanced_tree=False, compact_nodes=False)
+
+
 def _sort_rows(rows: np.ndarray, cols: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     # A stable sort on 16-bit keys is a radix sort in numpy, several times faster than on int64.
     key = rows.astype(np.int16) if n <= np.iinfo(np.int16).max else rows
@@ -35,7 +41,7 @@ def neighbour_edges(
     if n < 2:
         empty = np.zeros(0, dtype=np.intp)
         return empty, empty
-    tree = tree if tree is not None else cKDTree(pos)
+    tree = tree if tree is not None else kd_tree(pos)
     if k_nearest is not None:
         dist, idx = tree.query(pos, k=min(k_nearest + 1, n), distance_upper_bound=radius_m)
         dist = np.asarray(dist).reshape(n, -1)

@@ -19,9 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from groundstation.swarm.neighbours import edges_to_table, neighbour_edges
+from groundstation.swarm.neighbours import edges_to_table, kd_tree, neighbour_edges
 
 EPS_M = 1e-6
 
@@ -85,7 +84,7 @@ def _sensed(pos: np.ndarray, vel: np.ndarray, params: ReynoldsParams) -> tuple[n
         if pos.shape[0] < 2:
             empty = np.zeros(0, dtype=np.intp)
             return empty, empty, True
-        pairs = cKDTree(pos).query_pairs(params.sensing_radius_m, output_type="ndarray")
+        pairs = kd_tree(pos).query_pairs(params.sensing_radius_m, output_type="ndarray")
         a = np.ascontiguousarray(pairs[:, 0], dtype=np.intp)
         b = np.ascontiguousarray(pairs[:, 1], dtype=np.intp)
         return a, b, True
@@ -132,12 +131,13 @@ def _neighbour_terms(
     dist = np.sqrt(np.einsum("de,de->e", r, r))
     # Separation along -r/|r|: its coefficient on r, zero for coincident agents.
     inv = np.where(dist > EPS_M, -1.0 / np.maximum(dist, EPS_M), 0.0)
-    ks = np.full(n, params.k_sep) if k_sep is None else np.broadcast_to(np.asarray(k_sep, dtype=float), (n,))
+    ks = np.asarray(params.k_sep if k_sep is None else k_sep, dtype=float)
+    one_ks = ks.ndim == 0
     # The term a sees from b; b sees the same with r and dv reversed (and its own k_sep).
-    term_a = r * (params.k_coh + ks.take(a) * inv) + params.k_ali * dv
+    term_a = r * (params.k_coh + (ks if one_ks else np.broadcast_to(ks, (n,)).take(a)) * inv) + params.k_ali * dv
     total = np.empty((3, n))
     if mutual:
-        term_b = r * (params.k_coh + ks.take(b) * inv) + params.k_ali * dv
+        term_b = term_a if one_ks else r * (params.k_coh + np.broadcast_to(ks, (n,)).take(b) * inv) + params.k_ali * dv
         for axis in range(3):
             total[axis] = np.bincount(a, term_a[axis], minlength=n) - np.bincount(b, term_b[axis], minlength=n)
         count = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)

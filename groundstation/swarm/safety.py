@@ -13,7 +13,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from groundstation.swarm.neighbours import kd_tree
 
 
 @dataclass(frozen=True)
@@ -71,6 +72,18 @@ def _bound_box(
     return out
 
 
+def _spread_from_mean(v: np.ndarray, m: int) -> np.ndarray:
+    """Distance of each of the ``n`` vehicles' vectors ``v`` from their mean, then of the
+    ``m - n`` static points' (zero) from it, with a little slack for rounding: a bound on how
+    fast any two of them close, |v_a - v_b| <= spread_a + spread_b."""
+    c = v.mean(axis=0) if len(v) else np.zeros(3)
+    out = np.empty(m)
+    dev = v - c
+    out[: len(v)] = np.sqrt(np.einsum("nd,nd->n", dev, dev))
+    out[len(v) :] = float(np.sqrt(c @ c))
+    return out * (1 + 1e-9) + 1e-9
+
+
 def _separate(
     out: np.ndarray,
     vel: np.ndarray,
@@ -95,12 +108,14 @@ def _separate(
     fastest = min(limits.max_speed_mps, float(max(speed_cmd.max(), speed_vel.max())))
     # A pair needs attention when it is too close or when the closing speed that braking can
     # still absorb in its free distance (``allowed`` below) is under 2 * fastest, i.e. when the
-    # free distance is under ``free_max``; the free distance is the gap less d_keep less what
-    # the closing motion now (at most 2 * the fastest actual speed) covers in the response time.
-    # No pair beyond ``reach`` can need attention, so the KD-tree query stops there.
+    # free distance is under ``free_max``. The free distance is the gap less d_keep less what the
+    # closing motion now covers in the response time, and two velocities close at most at the
+    # sum of their distances from any common velocity (the mean here; static points have zero
+    # velocity), so no pair beyond ``reach`` can need attention and the KD-tree query stops there.
     free_max = max((2 * fastest) ** 2 / (2 * limits.max_accel_mps2), fastest * limits.horizon_s)
-    reach = float(keep_of.max()) + limits.margin_m + 2 * float(speed_vel.max()) * limits.response_s + free_max
-    pairs = cKDTree(others).query_pairs(reach * (1 + 1e-9) + 1e-9, output_type="ndarray")
+    spread_vel = _spread_from_mean(vel, m)
+    reach = float(keep_of.max()) + limits.margin_m + 2 * float(spread_vel.max()) * limits.response_s + free_max
+    pairs = kd_tree(others).query_pairs(reach * (1 + 1e-9) + 1e-9, output_type="ndarray")
     if len(pairs) and m > n:
         pairs = pairs.take(np.nonzero(pairs[:, 0] < n)[0], axis=0)  # i < j: obstacle pairs have i >= n
     if len(pairs) == 0:
@@ -108,59 +123,73 @@ def _separate(
     i = np.ascontiguousarray(pairs[:, 0], dtype=np.intp)
     j = np.ascontiguousarray(pairs[:, 1], dtype=np.intp)
     static_j = j >= n  # an obstacle does not move: agent i takes the whole correction
-    d_keep = np.where(static_j, keep_of[j], limits.min_separation_m) + limits.margin_m
     at = np.ascontiguousarray(others.T)
     r = at.take(j, axis=1) - at.take(i, axis=1)
     dist = np.sqrt(np.einsum("de,de->e", r, r))
     report.closest_m = float(dist.min())
-    unit = r / np.maximum(dist, 1e-9)
+    inv_dist = 1.0 / np.maximum(dist, 1e-9)
     moving = np.zeros((3, m))  # velocities of vehicles, then static points (zero)
     moving[:, :n] = vel.T
-    closing_now = np.einsum("de,de->e", moving.take(i, axis=1) - moving.take(j, axis=1), unit)
+    closing_now = np.einsum("de,de->e", moving.take(i, axis=1) - moving.take(j, axis=1), r) * inv_dist
+    if m > n:
+        d_keep: np.ndarray | float = np.where(static_j, keep_of.take(j), limits.min_separation_m) + limits.margin_m
+        share_i: np.ndarray | float = np.where(static_j, 1.0, 0.5)
+    else:
+        d_keep, share_i = limits.min_separation_m + limits.margin_m, 0.5
     # Distance still free once the vehicles' own response lag has been used up, and the
     # closing speed that braking at the acceleration limit can still absorb in it.
     room = np.maximum(dist - d_keep - np.maximum(closing_now, 0.0) * limits.response_s, 0.0)
     allowed = np.minimum(np.sqrt(2 * limits.max_accel_mps2 * room), room / limits.horizon_s * 2)
     too_close = dist < d_keep
-    # Pairs that no command within the speed limit could bring too close drop out here.
-    live = np.nonzero(too_close | (allowed < 2 * fastest))[0]
-    if len(live) == 0:
-        return out
-    i, j, static_j, too_close = i.take(live), j.take(live), static_j.take(live), too_close.take(live)
-    d_keep, dist, allowed = d_keep.take(live), dist.take(live), allowed.take(live)
-    unit = unit.take(live, axis=1)
+    # Pairs that no command within the speed limit could bring too close drop out here (they
+    # may close at any speed).
+    allowed[~too_close & (allowed >= 2 * fastest)] = np.inf
     push = np.where(too_close, limits.push_gain_per_s * (d_keep - dist), 0.0)
-    share_i = np.where(static_j, 1.0, 0.5)
-    share_j = 1.0 - share_i
     acted = np.zeros(len(i), dtype=bool)
     moving[:, :n] = out.T
-    pushed = push > 0.0
-    # A few Jacobi passes: one vehicle's correction can close it on a third. A pair cannot close
-    # faster than the sum of its two vehicles' speeds, so only pairs where that sum exceeds the
-    # allowed closing speed (or that are pushed apart) are evaluated in full.
+    # A few Jacobi passes: one vehicle's correction can close it on a third.
+    #
+    # A pair cannot close faster than the sum of its two commands' distances from any common
+    # velocity c. Pairs whose sum, plus ``slack``, stays under the allowed closing speed are left
+    # out of the passes for as long as no command has moved more than slack / 2 since c and the
+    # distances were taken; then they are taken afresh. Pairs pushed apart always take part.
+    slack = 0.25 * limits.max_speed_mps
+    base = moving[:, :n]
+    rebase = True
     for k in range(8):
-        speed = np.sqrt(np.einsum("dm,dm->m", moving, moving))
-        can = speed.take(i) + speed.take(j) > allowed
-        if k == 0:
-            can |= pushed
-        cand = np.nonzero(can)[0]
-        ic, jc = i.take(cand), j.take(cand)
-        closing_cmd = np.einsum("de,de->e", moving.take(ic, axis=1) - moving.take(jc, axis=1), unit.take(cand, axis=1))
-        excess = np.maximum(np.maximum(closing_cmd, 0.0) - allowed.take(cand), 0.0)
+        if rebase:
+            base = moving[:, :n].copy()
+            c = base.mean(axis=1)
+            dev = np.empty(m)
+            off = base - c[:, None]
+            dev[:n] = np.sqrt(np.einsum("dn,dn->n", off, off))
+            dev[n:] = np.sqrt(c @ c)
+            can = dev.take(i) + dev.take(j) + (slack + 1e-9) > allowed
+            if k == 0:
+                can |= push > 0.0
+            cand = np.nonzero(can)[0]
+            ic, jc, ac = i.take(cand), j.take(cand), allowed.take(cand)
+            uc = r.take(cand, axis=1) * inv_dist.take(cand)
+            share_ic = share_i if isinstance(share_i, float) else share_i.take(cand)
+            rebase = False
+        closing_cmd = np.einsum("de,de->e", moving.take(ic, axis=1) - moving.take(jc, axis=1), uc)
+        excess = np.maximum(np.maximum(closing_cmd, 0.0) - ac, 0.0)
         if k == 0:
             excess += push.take(cand)  # the push is applied once
         hit = np.nonzero(excess > 1e-9)[0]
         if len(hit) == 0:
             break
-        now = cand.take(hit)
-        acted[now] = True
+        acted[cand.take(hit)] = True
         ia, ja, ex = ic.take(hit), jc.take(hit), excess.take(hit)
-        wi, wj = -ex * share_i.take(now), ex * share_j.take(now)
-        fix = unit.take(now, axis=1)
+        sh = share_ic if isinstance(share_ic, float) else share_ic.take(hit)
+        wi, wj = -ex * sh, ex * (1.0 - sh)
+        fix = uc.take(hit, axis=1)
         for axis in range(3):  # bincount sums per vehicle far faster than np.add.at
             moving[axis, :n] += (
                 np.bincount(ia, wi * fix[axis], minlength=m) + np.bincount(ja, wj * fix[axis], minlength=m)
             )[:n]
+        moved = moving[:, :n] - base
+        rebase = 2.0 * float(np.sqrt(np.einsum("dn,dn->n", moved, moved).max())) >= slack
     report.separation += int(acted.sum())
     touched[i[acted]] = True
     touched[j[acted & ~static_j]] = True

@@ -19,7 +19,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from groundstation.swarm.neighbours import kd_tree
 
 
 def packing_ratio(n: int) -> float:
@@ -31,7 +32,7 @@ def mean_spacing_m(pos: np.ndarray) -> float:
     """Mean distance from each agent to its nearest neighbour."""
     if pos.shape[0] < 2:
         return 0.0
-    d, _ = cKDTree(pos).query(pos, k=2)
+    d, _ = kd_tree(pos).query(pos, k=2)
     return float(np.mean(d[:, 1]))
 
 
