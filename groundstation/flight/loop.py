@@ -9,6 +9,8 @@ own rate, jitter, and the latency from an input sample's timestamp to its setpoi
 from __future__ import annotations
 
 import asyncio
+import gc
+import select
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -25,6 +27,7 @@ from groundstation.swarm.spread import SpreadController, mean_spacing_m
 
 DRONE_RADIUS_M = 0.35
 LEASH_M = 3.0  # furthest the leader's reference may run ahead of the leader
+SPIN_S = 0.0015  # the last stretch before a deadline is waited out in select, not on a timer
 
 
 @dataclass
@@ -104,8 +107,9 @@ class SwarmLoop:
         sample = self.source(now)
         age = now - sample.t_s if sample is not None else float("inf")
         leader_ok = not lost[0]
-        if sample is not None and age <= self.limits.deadman_s and leader_ok:
-            ref = self.commander.update(sample, self.dt)
+        fresh = sample if sample is not None and age <= self.limits.deadman_s else None
+        if fresh is not None and leader_ok:
+            ref = self.commander.update(fresh, self.dt)
         else:
             self.commander.hold_at(pos[0])
             ref = self.commander.update(DofCommand(t_s=now), 0.0)
@@ -130,9 +134,6 @@ class SwarmLoop:
         cmd[idx[1:]] = follower_cmd[1:]
         if self.rules.planar:
             cmd[idx[1:], 2] = 1.0 * (ref.pos_enu_m[2] - pos[idx[1:], 2]) + ref.vel_enu_mps[2]
-        achieved = mean_spacing_m(pos[alive])
-        self.spread_ctl.update(ref.spread_m, achieved, self.dt)
-        self.stats.spread_samples.append((ref.spread_m, achieved))
         # Safety: lost vehicles' last positions and the course are obstacles.
         obs, keep = self._static_obstacles(pos[alive])
         if lost.any():
@@ -144,31 +145,81 @@ class SwarmLoop:
         )  # fmt: skip
         self.prev_cmd[alive] = safe
         self.prev_cmd[lost] = 0.0
-        if len(pos[alive]) > 1:
-            self.stats.min_separation_m = min(self.stats.min_separation_m, float(pdist(pos[alive]).min()))
         made = self.fleet.now()
         for k, sysid in enumerate(self.sysids):
             if alive[k]:
                 v = tuple(float(x) for x in self.prev_cmd[k])
                 self.fleet.set_setpoint(sysid, Setpoint("velocity", vel_enu_mps=v, made_s=made))  # type: ignore[arg-type]
         self.fleet.send_setpoints()
-        if sample is not None:
-            self.stats.latency_s.append(time.monotonic() - sample.t_s)
+        if fresh is not None:
+            self.stats.latency_s.append(time.monotonic() - fresh.t_s)
+        # Book-keeping once the setpoints are on the wire: the spacing feeds the spread trim,
+        # which sets the separation gain from the next tick on.
+        achieved = mean_spacing_m(pos[alive])
+        self.spread_ctl.update(ref.spread_m, achieved, self.dt)
+        self.stats.spread_samples.append((ref.spread_m, achieved))
+        if len(pos[alive]) > 1:
+            self.stats.min_separation_m = min(self.stats.min_separation_m, float(pdist(pos[alive]).min()))
+
+    async def _until(self, deadline: float) -> None:
+        await _wait_precisely(asyncio.get_running_loop(), deadline, self.fleet.reader_fds())
 
     async def run(self, until: Callable[[], bool], timeout_s: float) -> None:
+        """Tick on absolute deadlines until ``until()`` or the timeout.
+
+        The event loop's timers wake up to a millisecond late (epoll waits in whole
+        milliseconds), so the loop sleeps on a timer until ``SPIN_S`` before a deadline and waits
+        out the rest in ``select``, which keeps serving telemetry. The garbage
+        collector runs in the idle time after a tick, not inside one.
+        """
         loop = asyncio.get_running_loop()
         t0 = loop.time()
         k = 0
         self.running = True
+        was_enabled = gc.isenabled()
+        gc.freeze()  # what exists now lives for the flight: keep it out of the collections
+        gc.disable()
         try:
             while not until() and loop.time() - t0 < timeout_s:
                 k += 1
                 deadline = t0 + k * self.dt
                 delay = deadline - loop.time()
-                if delay > 0:
-                    await asyncio.sleep(delay)
-                self.stats.jitter_s.append(max(0.0, loop.time() - deadline))
+                if delay > SPIN_S:
+                    await asyncio.sleep(delay - SPIN_S)
+                await self._until(deadline)
+                self.stats.jitter_s.append(loop.time() - deadline)
                 self.stats.ticks += 1
                 self.tick(self.fleet.now())
+                _collect_garbage()
         finally:
             self.running = False
+            if was_enabled:
+                gc.enable()
+            gc.unfreeze()
+
+
+async def _wait_precisely(loop: asyncio.AbstractEventLoop, deadline: float, fds: list[int]) -> None:
+    """Wait for ``deadline`` (monotonic) to the timer slack of the kernel, not to the event loop's
+    millisecond, while still serving the fleet's sockets: ``select`` sleeps with microsecond
+    timeouts and returns early when telemetry arrives, and the event loop then dispatches it.
+    The process sleeps rather than spins, so a vehicle process woken by our setpoints does not
+    preempt it as a CPU hog."""
+    while True:
+        left = deadline - loop.time()
+        if left <= 0:
+            return
+        if not fds:
+            time.sleep(left)
+            return
+        readable, _, _ = select.select(fds, [], [], left)
+        if readable:
+            await asyncio.sleep(0)
+
+
+def _collect_garbage() -> None:
+    """What the collector would have done by itself, by its own thresholds, but now."""
+    counts, limits = gc.get_count(), gc.get_threshold()
+    for generation in (2, 1, 0):
+        if limits[generation] and counts[generation] >= limits[generation]:
+            gc.collect(generation)
+            return

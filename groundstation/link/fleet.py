@@ -95,6 +95,7 @@ class VehicleEntry:
     stream: StreamSlot = field(default_factory=StreamSlot)
     streaming: bool = False
     last_sent_s: float = -1e9
+    last_pushed_s: float = -1e9  # last sent at once by send_setpoints (a control loop's tick)
 
 
 @dataclass
@@ -322,11 +323,17 @@ class Fleet:
     def _stream(self, force: bool = False) -> None:
         t0 = time.process_time()
         now = self.now()
-        fresh = 0.5 / self.config.stream_rate_hz
+        period = 1.0 / self.config.stream_rate_hz
+        # The periodic stream leaves alone a vehicle whose setpoint a control loop pushed within
+        # the last period (and a bit, for the loop's jitter): the push stands for this period's
+        # message. It takes over again once the pushes stop.
+        fresh, pushed = 0.5 * period, 1.25 * period
         t_ms = int((now - self._t0) * 1000) & 0xFFFFFFFF
         sent = 0
         for sysid, entry in self.vehicles.items():
-            if not entry.streaming or (not force and now - entry.last_sent_s < fresh):
+            if not entry.streaming or (
+                not force and (now - entry.last_sent_s < fresh or now - entry.last_pushed_s < pushed)
+            ):
                 continue
             state = entry.state
             frame = state.frame
@@ -345,6 +352,8 @@ class Fleet:
             )
             entry.conn.send(msg, entry.addr)
             entry.last_sent_s = now
+            if force:
+                entry.last_pushed_s = now
             entry.stream.sent += 1
             sent += 1
         self.stats.tx_setpoints += sent
@@ -374,6 +383,10 @@ class Fleet:
                 pos[k] = s.frame.ned_to_enu(s.local_ned)
                 vel[k] = s.frame.vec_ned_to_enu(s.local_vel)
         return pos, vel, lost
+
+    def reader_fds(self) -> list[int]:
+        """The descriptors the fleet reads from (for a caller that waits on them itself)."""
+        return list(self._readers.values())
 
     def sysids(self) -> list[int]:
         return sorted(self.vehicles)

@@ -10,6 +10,7 @@ speed and the change of command (acceleration). Pure: arrays in, arrays and a re
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -72,6 +73,20 @@ def _bound_box(
     return out
 
 
+DENSE_MAX_POINTS = 48  # up to this many vehicles and obstacle points, every pair is checked
+SCREEN_MIN_PAIRS = 256  # from this many pairs on, the passes screen out pairs that cannot act
+
+
+@functools.lru_cache(maxsize=64)
+def _all_pairs(n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair (i, j), i < j, of m points whose first is one of the n vehicles."""
+    i, j = np.triu_indices(m, k=1)
+    keep = i < n
+    i, j = i[keep].astype(np.intp), j[keep].astype(np.intp)
+    i.flags.writeable = j.flags.writeable = False
+    return i, j
+
+
 def _spread_from_mean(v: np.ndarray, m: int) -> np.ndarray:
     """Distance of each of the ``n`` vehicles' vectors ``v`` from their mean, then of the
     ``m - n`` static points' (zero) from it, with a little slack for rounding: a bound on how
@@ -112,16 +127,19 @@ def _separate(
     # closing motion now covers in the response time, and two velocities close at most at the
     # sum of their distances from any common velocity (the mean here; static points have zero
     # velocity), so no pair beyond ``reach`` can need attention and the KD-tree query stops there.
-    free_max = max((2 * fastest) ** 2 / (2 * limits.max_accel_mps2), fastest * limits.horizon_s)
-    spread_vel = _spread_from_mean(vel, m)
-    reach = float(keep_of.max()) + limits.margin_m + 2 * float(spread_vel.max()) * limits.response_s + free_max
-    pairs = kd_tree(others).query_pairs(reach * (1 + 1e-9) + 1e-9, output_type="ndarray")
-    if len(pairs) and m > n:
-        pairs = pairs.take(np.nonzero(pairs[:, 0] < n)[0], axis=0)  # i < j: obstacle pairs have i >= n
-    if len(pairs) == 0:
+    if m <= DENSE_MAX_POINTS:
+        i, j = _all_pairs(n, m)  # a handful of vehicles: every pair, no tree to build
+    else:
+        free_max = max((2 * fastest) ** 2 / (2 * limits.max_accel_mps2), fastest * limits.horizon_s)
+        spread_vel = _spread_from_mean(vel, m)
+        reach = float(keep_of.max()) + limits.margin_m + 2 * float(spread_vel.max()) * limits.response_s + free_max
+        pairs = kd_tree(others).query_pairs(reach * (1 + 1e-9) + 1e-9, output_type="ndarray")
+        if len(pairs) and m > n:
+            pairs = pairs.take(np.nonzero(pairs[:, 0] < n)[0], axis=0)  # i < j: obstacle pairs have i >= n
+        i = np.ascontiguousarray(pairs[:, 0], dtype=np.intp)
+        j = np.ascontiguousarray(pairs[:, 1], dtype=np.intp)
+    if len(i) == 0:
         return out
-    i = np.ascontiguousarray(pairs[:, 0], dtype=np.intp)
-    j = np.ascontiguousarray(pairs[:, 1], dtype=np.intp)
     static_j = j >= n  # an obstacle does not move: agent i takes the whole correction
     at = np.ascontiguousarray(others.T)
     r = at.take(j, axis=1) - at.take(i, axis=1)
@@ -155,7 +173,10 @@ def _separate(
     # distances were taken; then they are taken afresh. Pairs pushed apart always take part.
     slack = 0.25 * limits.max_speed_mps
     base = moving[:, :n]
-    rebase = True
+    rebase = screen = len(i) >= SCREEN_MIN_PAIRS
+    if not screen:  # few pairs: every pass looks at all of them
+        cand, ic, jc, ac, share_ic = np.arange(len(i)), i, j, allowed, share_i
+        uc = r * inv_dist
     for k in range(8):
         if rebase:
             base = moving[:, :n].copy()
@@ -188,8 +209,9 @@ def _separate(
             moving[axis, :n] += (
                 np.bincount(ia, wi * fix[axis], minlength=m) + np.bincount(ja, wj * fix[axis], minlength=m)
             )[:n]
-        moved = moving[:, :n] - base
-        rebase = 2.0 * float(np.sqrt(np.einsum("dn,dn->n", moved, moved).max())) >= slack
+        if screen:
+            moved = moving[:, :n] - base
+            rebase = 2.0 * float(np.sqrt(np.einsum("dn,dn->n", moved, moved).max())) >= slack
     report.separation += int(acted.sum())
     touched[i[acted]] = True
     touched[j[acted & ~static_j]] = True
@@ -229,7 +251,7 @@ def apply(
     lo[2] = max(lo[2], limits.altitude_floor_m)
     hi[2] = min(hi[2], limits.altitude_ceiling_m)
     bounded = _bound_box(pos, vel, out, lo, hi, limits)
-    changed = ~np.isclose(bounded, out)
+    changed = np.abs(bounded - out) > 1e-8 + 1e-5 * np.abs(out)  # not np.isclose (same test, a tenth the cost)
     report.fence += int(changed[:, :2].any(axis=1).sum())
     report.altitude += int(changed[:, 2].sum())
     out = bounded

@@ -63,8 +63,24 @@ def test_neighbour_sets_match_brute_force(seed: int):
         assert sorted(nb[i][nb[i] >= 0]) == sorted(reference.sensed_by(pos, vel, params, i))
 
 
+# The safety layer checks every pair for a handful of vehicles and screens pairs through a
+# KD-tree and a speed bound for many; each way is pinned on the same random swarms.
+PATHS = {
+    "default": {},
+    "kd-tree, screened": {"DENSE_MAX_POINTS": 0, "SCREEN_MIN_PAIRS": 0},
+    "every pair, unscreened": {"DENSE_MAX_POINTS": 10**6, "SCREEN_MIN_PAIRS": 10**9},
+}
+
+
+@pytest.fixture(params=list(PATHS))
+def path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    for name, value in PATHS[request.param].items():
+        monkeypatch.setattr(safety, name, value)
+    return str(request.param)
+
+
 @pytest.mark.parametrize("seed", SEEDS)
-def test_safety_layer_matches_the_reference(seed: int):
+def test_safety_layer_matches_the_reference(seed: int, path: str):
     rng = np.random.default_rng(2000 + seed)
     n = int(rng.integers(1, 40))
     pos, vel = _swarm(rng, n, spacing_m=float(rng.uniform(0.8, 3.0)))
@@ -101,7 +117,7 @@ def _band(limits: safety.SafetyLimits) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def test_dense_swarm_separation_matches_the_reference():
+def test_dense_swarm_separation_matches_the_reference(path: str):
     """A packed grid where most pairs are inside d_keep and the passes do not settle."""
     rng = np.random.default_rng(7)
     side = 7
