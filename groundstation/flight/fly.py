@@ -12,6 +12,7 @@ import asyncio
 import contextlib
 import json
 import math
+import os
 import subprocess
 import sys
 import tempfile
@@ -70,6 +71,7 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
         if course is not None:
             cmd += ["--world", str(course.path)]
         sitl_proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        _separate_cpus(sitl_proc.pid)
         connections: tuple[str, ...] = (f"udpin:127.0.0.1:{gcs_port}",)
         origin = Geodetic(47.397742, 8.545594, 488.0)  # the SITL's default origin
     else:
@@ -215,6 +217,23 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             "hard_landing": truth["hard_landing"],
         }
     return report
+
+
+def _separate_cpus(sim_pid: int) -> None:
+    """Keep the simulator off the ground station's CPU, as if the vehicles were elsewhere.
+
+    Each setpoint burst wakes the simulator; the kernel wakes a socket reader on the writer's
+    CPU, so a simulator sharing it preempts the control tick in the middle of its sends. With
+    two or more CPUs, gs keeps the first and the simulator gets the others.
+    """
+    if not hasattr(os, "sched_setaffinity"):
+        return
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        return
+    with contextlib.suppress(OSError):
+        os.sched_setaffinity(sim_pid, set(cpus[1:]))
+        os.sched_setaffinity(0, {cpus[0]})
 
 
 def course_limits(course: Any, fleet: Any, ids: list[int]) -> Any:
