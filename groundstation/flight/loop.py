@@ -27,6 +27,7 @@ from groundstation.swarm.spread import SpreadController, mean_spacing_m
 
 DRONE_RADIUS_M = 0.35
 LEASH_M = 3.0  # furthest the leader's reference may run ahead of the leader
+HOLD_BRAKE_GAIN = 2.0  # held vehicles are commanded -gain x their measured velocity on top of zero
 SPIN_S = 0.0015  # the last stretch before a deadline is waited out in select, not on a timer
 
 
@@ -145,10 +146,19 @@ class SwarmLoop:
         )  # fmt: skip
         self.prev_cmd[alive] = safe
         self.prev_cmd[lost] = 0.0
+        sent = self.prev_cmd
+        if self.last_report.held:
+            # A hold is a zero-velocity command; sent as such, the autopilot's velocity loop
+            # brakes only exponentially (PX4: MPC_XY_VEL_P_ACC 1.8/s, so 1.6 m/s takes over a
+            # second to fall under 0.2 m/s). Commanding against the measured velocity raises
+            # its braking acceleration; the autopilot's own acceleration limit (ArduPilot
+            # WPNAV_ACCEL) still caps it, and the command fades to zero as the vehicle stops.
+            sent = self.prev_cmd.copy()
+            sent[alive] -= HOLD_BRAKE_GAIN * vel[alive]
         made = self.fleet.now()
         for k, sysid in enumerate(self.sysids):
             if alive[k]:
-                v = tuple(float(x) for x in self.prev_cmd[k])
+                v = tuple(float(x) for x in sent[k])
                 self.fleet.set_setpoint(sysid, Setpoint("velocity", vel_enu_mps=v, made_s=made))  # type: ignore[arg-type]
         self.fleet.send_setpoints()
         if fresh is not None:

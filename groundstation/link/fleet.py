@@ -509,6 +509,11 @@ class Fleet:
         self._entry(sysid).streaming = False
         await self.disarm(sysid, force=True)
 
+    async def kill_all(self, sysids: Iterable[int] | None = None) -> dict[int, Outcome]:
+        """Force disarm every vehicle (or those given) at once: MAV_CMD_COMPONENT_ARM_DISARM with
+        param2 21196, which PX4 and ArduPilot honour in the air. Motors stop; they fall."""
+        return await self.each(self.kill, sysids)
+
     # ---- external control ---------------------------------------------------------------
     def set_setpoint(self, sysid: int, setpoint: Setpoint) -> None:
         self._entry(sysid).stream.setpoint = setpoint
