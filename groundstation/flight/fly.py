@@ -160,6 +160,8 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             lost_events = {s: sum(1 for a in fleet.alerts if a.sysid == s and "link lost" in a.text) for s in ids}
             jitter = np.array(loop.stats.jitter_s) * 1000
             latency = np.array(loop.stats.latency_s) * 1000
+            sending = np.array(loop.stats.send_s) * 1000
+            timer_late = np.array(loop.stats.timer_late_s) * 1000
             spread = (
                 np.array(loop.stats.spread_samples[len(loop.stats.spread_samples) // 2 :])
                 if loop.stats.spread_samples
@@ -196,10 +198,13 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                     "achieved_m": round(float(spread[:, 1].mean()), 3) if len(spread) else None,
                 },
                 "loop": {"rate_hz": round(loop.stats.ticks / max(flight_s, 1e-9), 2),
-                         "jitter_p99_ms": round(float(np.percentile(jitter, 99)), 3) if len(jitter) else None,
+                         "jitter_p99_ms": _pct(jitter, 99),
+                         "timer_late_p99_ms": _pct(timer_late, 99),
                          "holds": loop.stats.holds},
-                "latency_ms": {"p50": round(float(np.percentile(latency, 50)), 3) if len(latency) else None,
-                               "p99": round(float(np.percentile(latency, 99)), 3) if len(latency) else None},
+                "latency_ms": {"p50": _pct(latency, 50),
+                               "p99": _pct(latency, 99),
+                               "send_p50": _pct(sending, 50),
+                               "send_p99": _pct(sending, 99)},
             })  # fmt: skip
     finally:
         if sitl_proc is not None:
@@ -217,6 +222,10 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             "hard_landing": truth["hard_landing"],
         }
     return report
+
+
+def _pct(values: np.ndarray, q: float) -> float | None:
+    return round(float(np.percentile(values, q)), 3) if len(values) else None
 
 
 def _separate_cpus(sim_pid: int) -> None:

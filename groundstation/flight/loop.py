@@ -36,6 +36,8 @@ class LoopStats:
     ticks: int = 0
     jitter_s: list[float] = field(default_factory=list)
     latency_s: list[float] = field(default_factory=list)
+    send_s: list[float] = field(default_factory=list)  # of the latency: handing the setpoints to the link
+    timer_late_s: list[float] = field(default_factory=list)  # the event loop's own timer, for comparison
     holds: int = 0
     min_separation_m: float = float("inf")
     spread_samples: list[tuple[float, float]] = field(default_factory=list)  # (commanded, achieved)
@@ -160,9 +162,12 @@ class SwarmLoop:
             if alive[k]:
                 v = tuple(float(x) for x in sent[k])
                 self.fleet.set_setpoint(sysid, Setpoint("velocity", vel_enu_mps=v, made_s=made))  # type: ignore[arg-type]
+        t_send = time.monotonic()
         self.fleet.send_setpoints()
         if fresh is not None:
-            self.stats.latency_s.append(time.monotonic() - fresh.t_s)
+            done = time.monotonic()
+            self.stats.latency_s.append(done - fresh.t_s)
+            self.stats.send_s.append(done - t_send)
         # Book-keeping once the setpoints are on the wire: the spacing feeds the spread trim,
         # which sets the separation gain from the next tick on.
         achieved = mean_spacing_m(pos[alive])
@@ -196,6 +201,7 @@ class SwarmLoop:
                 delay = deadline - loop.time()
                 if delay > SPIN_S:
                     await asyncio.sleep(delay - SPIN_S)
+                    self.stats.timer_late_s.append(loop.time() - (deadline - SPIN_S))
                 await self._until(deadline)
                 self.stats.jitter_s.append(loop.time() - deadline)
                 self.stats.ticks += 1

@@ -16,6 +16,7 @@ clamped.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,6 +24,7 @@ import numpy as np
 from groundstation.swarm.neighbours import edges_to_table, kd_tree, neighbour_edges
 
 EPS_M = 1e-6
+DENSE_MAX_AGENTS = 48  # up to this many agents, every pair is checked against the sensing radius
 
 
 @dataclass(frozen=True)
@@ -74,6 +76,13 @@ def rule_accelerations(
     return _rules(pos, vel, params, leader, k_sep)[0]
 
 
+@functools.lru_cache(maxsize=64)
+def _pairs_of(n: int) -> tuple[np.ndarray, np.ndarray]:
+    a, b = (np.asarray(v, dtype=np.intp) for v in np.triu_indices(n, k=1))
+    a.flags.writeable = b.flags.writeable = False
+    return a, b
+
+
 def _sensed(pos: np.ndarray, vel: np.ndarray, params: ReynoldsParams) -> tuple[np.ndarray, np.ndarray, bool]:
     """Who senses whom: ``(a, b, mutual)``; a[e] senses b[e], and b[e] senses a[e] too if mutual.
 
@@ -84,6 +93,11 @@ def _sensed(pos: np.ndarray, vel: np.ndarray, params: ReynoldsParams) -> tuple[n
         if pos.shape[0] < 2:
             empty = np.zeros(0, dtype=np.intp)
             return empty, empty, True
+        if pos.shape[0] <= DENSE_MAX_AGENTS:  # a handful of agents: every pair, no tree to build
+            a, b = _pairs_of(pos.shape[0])
+            r = pos.take(b, axis=0) - pos.take(a, axis=0)
+            near = np.nonzero(np.einsum("ed,ed->e", r, r) <= params.sensing_radius_m**2)[0]
+            return a.take(near), b.take(near), True
         pairs = kd_tree(pos).query_pairs(params.sensing_radius_m, output_type="ndarray")
         a = np.ascontiguousarray(pairs[:, 0], dtype=np.intp)
         b = np.ascontiguousarray(pairs[:, 1], dtype=np.intp)

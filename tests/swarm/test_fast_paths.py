@@ -35,8 +35,14 @@ def _params(rng: np.random.Generator) -> reynolds.ReynoldsParams:
     )  # fmt: skip
 
 
+@pytest.fixture(params=["every pair", "kd-tree"])
+def rules_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    monkeypatch.setattr(reynolds, "DENSE_MAX_AGENTS", 10**6 if request.param == "every pair" else 0)
+    return str(request.param)
+
+
 @pytest.mark.parametrize("seed", SEEDS)
-def test_rules_match_the_reference(seed: int):
+def test_rules_match_the_reference(seed: int, rules_path: str):
     rng = np.random.default_rng(seed)
     n = int(rng.integers(1, 40))
     pos, vel = _swarm(rng, n, spacing_m=2.0)
