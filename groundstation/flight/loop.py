@@ -28,7 +28,7 @@ from groundstation.swarm.spread import SpreadController, mean_spacing_m
 DRONE_RADIUS_M = 0.35
 LEASH_M = 3.0  # furthest the leader's reference may run ahead of the leader
 HOLD_BRAKE_GAIN = 2.0  # held vehicles are commanded -gain x their measured velocity on top of zero
-SPIN_S = 0.0015  # the last stretch before a deadline is waited out in select, not on a timer
+SPIN_S = 0.004  # the last stretch before a deadline is waited out in select, not on a timer
 
 
 @dataclass
