@@ -10,10 +10,12 @@ speed and the change of command (acceleration). Pure: arrays in, arrays and a re
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from groundstation.swarm.neighbours import kd_tree
 
 
 @dataclass(frozen=True)
@@ -71,6 +73,151 @@ def _bound_box(
     return out
 
 
+DENSE_MAX_POINTS = 48  # up to this many vehicles and obstacle points, every pair is checked
+SCREEN_MIN_PAIRS = 256  # from this many pairs on, the passes screen out pairs that cannot act
+
+
+@functools.lru_cache(maxsize=64)
+def _all_pairs(n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair (i, j), i < j, of m points whose first is one of the n vehicles."""
+    i, j = np.triu_indices(m, k=1)
+    keep = i < n
+    i, j = i[keep].astype(np.intp), j[keep].astype(np.intp)
+    i.flags.writeable = j.flags.writeable = False
+    return i, j
+
+
+def _spread_from_mean(v: np.ndarray, m: int) -> np.ndarray:
+    """Distance of each of the ``n`` vehicles' vectors ``v`` from their mean, then of the
+    ``m - n`` static points' (zero) from it, with a little slack for rounding: a bound on how
+    fast any two of them close, |v_a - v_b| <= spread_a + spread_b."""
+    c = v.mean(axis=0) if len(v) else np.zeros(3)
+    out = np.empty(m)
+    dev = v - c
+    out[: len(v)] = np.sqrt(np.einsum("nd,nd->n", dev, dev))
+    out[len(v) :] = float(np.sqrt(c @ c))
+    return out * (1 + 1e-9) + 1e-9
+
+
+def _separate(
+    out: np.ndarray,
+    vel: np.ndarray,
+    others: np.ndarray,
+    n: int,
+    keep_of: np.ndarray,
+    limits: SafetyLimits,
+    report: SafetyReport,
+    touched: np.ndarray,
+) -> np.ndarray:
+    """Remove the closing speed between vehicles (rows < n of ``others``) and static points
+    (rows >= n) that braking could no longer absorb before d_keep, and push apart pairs already
+    inside it. Marks the vehicles it corrected in ``touched``.
+
+    Per-pair vectors are held axis-major, ``(3, pairs)``, so every numpy operation runs over a
+    long contiguous row (a trailing axis of length 3 makes numpy crawl).
+    """
+    m = others.shape[0]
+    speed_cmd = np.sqrt(np.einsum("nd,nd->n", out, out))
+    speed_vel = np.sqrt(np.einsum("nd,nd->n", vel, vel))
+    # No pair can close faster by command than twice the fastest vehicle (by command or motion).
+    fastest = min(limits.max_speed_mps, float(max(speed_cmd.max(), speed_vel.max())))
+    # A pair needs attention when it is too close or when the closing speed that braking can
+    # still absorb in its free distance (``allowed`` below) is under 2 * fastest, i.e. when the
+    # free distance is under ``free_max``. The free distance is the gap less d_keep less what the
+    # closing motion now covers in the response time, and two velocities close at most at the
+    # sum of their distances from any common velocity (the mean here; static points have zero
+    # velocity), so no pair beyond ``reach`` can need attention and the KD-tree query stops there.
+    if m <= DENSE_MAX_POINTS:
+        i, j = _all_pairs(n, m)  # a handful of vehicles: every pair, no tree to build
+    else:
+        free_max = max((2 * fastest) ** 2 / (2 * limits.max_accel_mps2), fastest * limits.horizon_s)
+        spread_vel = _spread_from_mean(vel, m)
+        reach = float(keep_of.max()) + limits.margin_m + 2 * float(spread_vel.max()) * limits.response_s + free_max
+        pairs = kd_tree(others).query_pairs(reach * (1 + 1e-9) + 1e-9, output_type="ndarray")
+        if len(pairs) and m > n:
+            pairs = pairs.take(np.nonzero(pairs[:, 0] < n)[0], axis=0)  # i < j: obstacle pairs have i >= n
+        i = np.ascontiguousarray(pairs[:, 0], dtype=np.intp)
+        j = np.ascontiguousarray(pairs[:, 1], dtype=np.intp)
+    if len(i) == 0:
+        return out
+    static_j = j >= n  # an obstacle does not move: agent i takes the whole correction
+    at = np.ascontiguousarray(others.T)
+    r = at.take(j, axis=1) - at.take(i, axis=1)
+    dist = np.sqrt(np.einsum("de,de->e", r, r))
+    report.closest_m = float(dist.min())
+    inv_dist = 1.0 / np.maximum(dist, 1e-9)
+    moving = np.zeros((3, m))  # velocities of vehicles, then static points (zero)
+    moving[:, :n] = vel.T
+    closing_now = np.einsum("de,de->e", moving.take(i, axis=1) - moving.take(j, axis=1), r) * inv_dist
+    if m > n:
+        d_keep: np.ndarray | float = np.where(static_j, keep_of.take(j), limits.min_separation_m) + limits.margin_m
+        share_i: np.ndarray | float = np.where(static_j, 1.0, 0.5)
+    else:
+        d_keep, share_i = limits.min_separation_m + limits.margin_m, 0.5
+    # Distance still free once the vehicles' own response lag has been used up, and the
+    # closing speed that braking at the acceleration limit can still absorb in it.
+    room = np.maximum(dist - d_keep - np.maximum(closing_now, 0.0) * limits.response_s, 0.0)
+    allowed = np.minimum(np.sqrt(2 * limits.max_accel_mps2 * room), room / limits.horizon_s * 2)
+    too_close = dist < d_keep
+    # Pairs that no command within the speed limit could bring too close drop out here (they
+    # may close at any speed).
+    allowed[~too_close & (allowed >= 2 * fastest)] = np.inf
+    push = np.where(too_close, limits.push_gain_per_s * (d_keep - dist), 0.0)
+    acted = np.zeros(len(i), dtype=bool)
+    moving[:, :n] = out.T
+    # A few Jacobi passes: one vehicle's correction can close it on a third.
+    #
+    # A pair cannot close faster than the sum of its two commands' distances from any common
+    # velocity c. Pairs whose sum, plus ``slack``, stays under the allowed closing speed are left
+    # out of the passes for as long as no command has moved more than slack / 2 since c and the
+    # distances were taken; then they are taken afresh. Pairs pushed apart always take part.
+    slack = 0.25 * limits.max_speed_mps
+    base = moving[:, :n]
+    rebase = screen = len(i) >= SCREEN_MIN_PAIRS
+    if not screen:  # few pairs: every pass looks at all of them
+        cand, ic, jc, ac, share_ic = np.arange(len(i)), i, j, allowed, share_i
+        uc = r * inv_dist
+    for k in range(8):
+        if rebase:
+            base = moving[:, :n].copy()
+            c = base.mean(axis=1)
+            dev = np.empty(m)
+            off = base - c[:, None]
+            dev[:n] = np.sqrt(np.einsum("dn,dn->n", off, off))
+            dev[n:] = np.sqrt(c @ c)
+            can = dev.take(i) + dev.take(j) + (slack + 1e-9) > allowed
+            if k == 0:
+                can |= push > 0.0
+            cand = np.nonzero(can)[0]
+            ic, jc, ac = i.take(cand), j.take(cand), allowed.take(cand)
+            uc = r.take(cand, axis=1) * inv_dist.take(cand)
+            share_ic = share_i if isinstance(share_i, float) else share_i.take(cand)
+            rebase = False
+        closing_cmd = np.einsum("de,de->e", moving.take(ic, axis=1) - moving.take(jc, axis=1), uc)
+        excess = np.maximum(np.maximum(closing_cmd, 0.0) - ac, 0.0)
+        if k == 0:
+            excess += push.take(cand)  # the push is applied once
+        hit = np.nonzero(excess > 1e-9)[0]
+        if len(hit) == 0:
+            break
+        acted[cand.take(hit)] = True
+        ia, ja, ex = ic.take(hit), jc.take(hit), excess.take(hit)
+        sh = share_ic if isinstance(share_ic, float) else share_ic.take(hit)
+        wi, wj = -ex * sh, ex * (1.0 - sh)
+        fix = uc.take(hit, axis=1)
+        for axis in range(3):  # bincount sums per vehicle far faster than np.add.at
+            moving[axis, :n] += (
+                np.bincount(ia, wi * fix[axis], minlength=m) + np.bincount(ja, wj * fix[axis], minlength=m)
+            )[:n]
+        if screen:
+            moved = moving[:, :n] - base
+            rebase = 2.0 * float(np.sqrt(np.einsum("dn,dn->n", moved, moved).max())) >= slack
+    report.separation += int(acted.sum())
+    touched[i[acted]] = True
+    touched[j[acted & ~static_j]] = True
+    return np.ascontiguousarray(moving[:, :n].T)
+
+
 def apply(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -104,7 +251,7 @@ def apply(
     lo[2] = max(lo[2], limits.altitude_floor_m)
     hi[2] = min(hi[2], limits.altitude_ceiling_m)
     bounded = _bound_box(pos, vel, out, lo, hi, limits)
-    changed = ~np.isclose(bounded, out)
+    changed = np.abs(bounded - out) > 1e-8 + 1e-5 * np.abs(out)  # not np.isclose (same test, a tenth the cost)
     report.fence += int(changed[:, :2].any(axis=1).sum())
     report.altitude += int(changed[:, 2].sum())
     out = bounded
@@ -116,58 +263,8 @@ def apply(
     keep_of = np.full(m, limits.min_separation_m)
     if m > n and obstacle_keep_m is not None:
         keep_of[n:] = obstacle_keep_m
-    if m >= 2:
-        # No pair can close faster than twice the fastest vehicle (by command or by motion).
-        fastest = min(
-            limits.max_speed_mps, float(max(np.linalg.norm(out, axis=1).max(), np.linalg.norm(vel, axis=1).max()))
-        )
-        reach = float(keep_of.max()) + limits.margin_m + 2 * fastest * (limits.horizon_s + limits.response_s)
-        pairs = cKDTree(others).query_pairs(reach, output_type="ndarray")
-        pairs = pairs[pairs[:, 0] < n] if len(pairs) else pairs
-        if len(pairs):
-            i, j = pairs[:, 0], pairs[:, 1]
-            d_keep = np.where(j >= n, keep_of[j], limits.min_separation_m) + limits.margin_m
-            r = others[j] - others[i]
-            dist = np.linalg.norm(r, axis=1)
-            report.closest_m = float(dist.min())
-            unit = r / np.maximum(dist, 1e-9)[:, None]
-            other_actual = np.vstack([vel, np.zeros((m - n, 3))])
-            closing_now = -((other_actual[j] - other_actual[i]) * unit).sum(axis=1)
-            # Distance still free once the vehicles' own response lag has been used up, and the
-            # closing speed that braking at the acceleration limit can still absorb in it.
-            room = np.maximum(dist - d_keep - np.maximum(closing_now, 0.0) * limits.response_s, 0.0)
-            allowed = np.minimum(np.sqrt(2 * limits.max_accel_mps2 * room), room / limits.horizon_s * 2)
-            too_close = dist < d_keep
-            # Pairs that no command within the speed limit could bring too close drop out here.
-            live = too_close | (allowed < 2 * fastest)
-            if not live.all():
-                i, j, d_keep, dist, unit, allowed, too_close = (
-                    a[live] for a in (i, j, d_keep, dist, unit, allowed, too_close)
-                )
-            push = np.where(too_close, limits.push_gain_per_s * (d_keep - dist), 0.0)
-            static_j = j >= n  # an obstacle does not move: agent i takes the whole correction
-            share_i = np.where(static_j, 1.0, 0.5)[:, None]
-            acted = np.zeros(len(i), dtype=bool)
-            # A few Gauss-Seidel passes: one vehicle's correction can close it on a third.
-            for _ in range(8):
-                other_vel = np.vstack([out, np.zeros((m - n, 3))])
-                closing_cmd = -((other_vel[j] - other_vel[i]) * unit).sum(axis=1)
-                excess = np.maximum(np.maximum(closing_cmd, 0.0) - allowed, 0.0) + push
-                push = np.zeros_like(push)  # the push is applied once
-                now = excess > 1e-9
-                if not now.any():
-                    break
-                acted |= now
-                fix = excess[:, None] * unit
-                delta = np.empty((m, 3))
-                for axis in range(3):  # bincount sums per vehicle far faster than np.add.at
-                    delta[:, axis] = np.bincount(i, -fix[:, axis] * share_i[:, 0], minlength=m) + np.bincount(
-                        j, fix[:, axis] * (1 - share_i[:, 0]), minlength=m
-                    )
-                out = out + delta[:n]
-            report.separation += int(acted.sum())
-            touched[i[acted]] = True
-            touched[j[acted & ~static_j]] = True
+    if m >= 2 and n >= 1:
+        out = _separate(out, vel, others, n, keep_of, limits, report, touched)
 
     # Speed, then acceleration (change of command).
     speed = np.linalg.norm(out, axis=1)
