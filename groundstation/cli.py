@@ -8,6 +8,7 @@ from collections.abc import Sequence
 USAGE = """usage: gs <command> [options]
 
 commands:
+  demo       fly the gate course in the TUI with a synthetic operator's hands (no hardware)
   calibrate  learn an operator's hand-to-swarm mapping (a profile) from an imitation session
   profile    list, show and evaluate operator profiles
   inputs     list the input sources (hand trackers, gamepad, replay, synthetic) and which can run
@@ -36,6 +37,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from sitl.cli import main as sitl_main
 
         return sitl_main(rest, prog="gs sitl")
+    if command == "demo":
+        from groundstation.tui.demo import main as demo_main
+
+        return demo_main(rest)
     if command == "calibrate":
         from groundstation.calibration.cli import main as calibrate_main
 

@@ -12,10 +12,7 @@ import asyncio
 import contextlib
 import json
 import math
-import os
-import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -28,52 +25,23 @@ from groundstation.cliutil import OneLineParser
 HARD_LANDING_MPS = 3.0  # the default airframe's hard_landing_speed
 
 
-def _free_udp_block(count: int) -> int:
-    import random
-    import socket
-
-    for _ in range(200):
-        base = random.randrange(20000, 60000 - count)
-        try:
-            socks = []
-            for k in range(count):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", base + k))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise OSError("no free block of UDP ports")
-
-
 async def fly(args: argparse.Namespace) -> dict[str, Any]:
     from groundstation.course.course import GateProgress, collision_monitor, gate_frame, load_course
     from groundstation.flight.loop import SwarmLoop
     from groundstation.flight.pilots import CoursePilot
+    from groundstation.flight.sitl_launch import SITL_ORIGIN, launch_sitl
     from groundstation.link.fleet import Fleet, FleetConfig
-    from groundstation.link.frames import Geodetic
     from groundstation.swarm.leader import DofCommand
 
     course = load_course(args.course) if args.course else None
-    sitl_proc = None
+    launch = None
     summary_path = None
     t_start = time.monotonic()
     if args.sitl:
-        base = _free_udp_block(args.sitl + 1)
-        gcs_port = base + args.sitl
-        summary_path = Path(tempfile.mkdtemp(prefix="gs-fly-")) / "sitl-summary.json"
-        cmd = [sys.executable, "-m", "sitl", "--drones", str(args.sitl), "--autopilot", args.autopilot,
-               "--speed", str(args.sitl_speed), "--gcs-port", str(gcs_port), "--api-base-port", str(base),
-               "--gcs-local-base", "0", "--api-local-base", "0", "--quiet", "--summary", str(summary_path)]  # fmt: skip
-        if course is not None:
-            cmd += ["--world", str(course.path)]
-        sitl_proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        _separate_cpus(sitl_proc.pid)
-        connections: tuple[str, ...] = (f"udpin:127.0.0.1:{gcs_port}",)
-        origin = Geodetic(47.397742, 8.545594, 488.0)  # the SITL's default origin
+        launch = launch_sitl(args.sitl, args.autopilot, args.sitl_speed, course.path if course is not None else None)
+        summary_path = launch.summary_path
+        connections: tuple[str, ...] = (launch.connection,)
+        origin = SITL_ORIGIN
     else:
         connections = tuple(args.connect)
         origin = None
@@ -207,12 +175,8 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                                "send_p99": _pct(sending, 99)},
             })  # fmt: skip
     finally:
-        if sitl_proc is not None:
-            sitl_proc.terminate()
-            try:
-                sitl_proc.wait(15)
-            except subprocess.TimeoutExpired:
-                sitl_proc.kill()
+        if launch is not None:
+            launch.stop()
     if summary_path is not None and summary_path.exists():
         truth = json.loads(summary_path.read_text())["collisions"]
         report["sitl_collisions"] = {
@@ -226,23 +190,6 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
 
 def _pct(values: np.ndarray, q: float) -> float | None:
     return round(float(np.percentile(values, q)), 3) if len(values) else None
-
-
-def _separate_cpus(sim_pid: int) -> None:
-    """Keep the simulator off the ground station's CPU, as if the vehicles were elsewhere.
-
-    Each setpoint burst wakes the simulator; the kernel wakes a socket reader on the writer's
-    CPU, so a simulator sharing it preempts the control tick in the middle of its sends. With
-    two or more CPUs, gs keeps the first and the simulator gets the others.
-    """
-    if not hasattr(os, "sched_setaffinity"):
-        return
-    cpus = sorted(os.sched_getaffinity(0))
-    if len(cpus) < 2:
-        return
-    with contextlib.suppress(OSError):
-        os.sched_setaffinity(sim_pid, set(cpus[1:]))
-        os.sched_setaffinity(0, {cpus[0]})
 
 
 def course_limits(course: Any, fleet: Any, ids: list[int]) -> Any:

@@ -114,7 +114,12 @@ def render(scene: Scene, bounds: Bounds, width: int, height: int) -> list[Text]:
     rows = []
     for r in range(height):
         t = Text()
-        for k in range(width):
-            t.append(grid[r][k], style=style[r][k] or None)
+        k = 0
+        while k < width:  # one span per run of equally styled cells
+            j = k
+            while j < width and style[r][j] == style[r][k]:
+                j += 1
+            t.append("".join(grid[r][k:j]), style=style[r][k] or None)
+            k = j
         rows.append(t)
     return rows

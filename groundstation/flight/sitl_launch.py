@@ -1,0 +1,84 @@
+"""Start the bundled simulator in its own process on free loopback ports (gs fly, gs demo)."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import random
+import socket
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from groundstation.link.frames import Geodetic
+
+SITL_ORIGIN = Geodetic(47.397742, 8.545594, 488.0)  # the simulator's default origin
+
+
+def free_udp_block(count: int) -> int:
+    for _ in range(200):
+        base = random.randrange(20000, 60000 - count)
+        socks = []
+        try:
+            for k in range(count):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise OSError("no free block of UDP ports")
+
+
+def separate_cpus(sim_pid: int) -> None:
+    """Keep the simulator off the ground station's CPU, as if the vehicles were elsewhere.
+
+    Each setpoint burst wakes the simulator; the kernel wakes a socket reader on the writer's
+    CPU, so a simulator sharing it preempts the control tick in the middle of its sends. With
+    two or more CPUs, gs keeps the first and the simulator gets the others.
+    """
+    if not hasattr(os, "sched_setaffinity"):
+        return
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        return
+    with contextlib.suppress(OSError):
+        os.sched_setaffinity(sim_pid, set(cpus[1:]))
+        os.sched_setaffinity(0, {cpus[0]})
+
+
+@dataclass
+class SitlLaunch:
+    proc: subprocess.Popen[bytes]
+    gcs_port: int
+    summary_path: Path
+
+    @property
+    def connection(self) -> str:
+        return f"udpin:127.0.0.1:{self.gcs_port}"
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(15)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+
+
+def launch_sitl(drones: int, autopilot: str = "px4", speed: float = 1.0, world: Path | None = None) -> SitlLaunch:
+    base = free_udp_block(drones + 1)
+    gcs_port = base + drones
+    summary = Path(tempfile.mkdtemp(prefix="gs-sitl-")) / "sitl-summary.json"
+    cmd = [sys.executable, "-m", "sitl", "--drones", str(drones), "--autopilot", autopilot, "--speed", str(speed),
+           "--gcs-port", str(gcs_port), "--api-base-port", str(base), "--gcs-local-base", "0",
+           "--api-local-base", "0", "--quiet", "--summary", str(summary)]  # fmt: skip
+    if world is not None:
+        cmd += ["--world", str(world)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    separate_cpus(proc.pid)
+    return SitlLaunch(proc, gcs_port, summary)

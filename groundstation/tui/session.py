@@ -1,0 +1,220 @@
+"""A flight session behind the TUI: the fleet, the control loop, the input sources, the actions.
+
+The session owns no terminal: the app asks it for a :class:`FlightView` ~10 times a second and
+calls its actions from key bindings. The control loop runs as a task on the same asyncio loop
+(Textual's) and takes its commands from :meth:`FlightSession.command`: hands through the
+profile and clutch, or the keyboard; holding (space) gives it none, so it holds the swarm.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+from typing import Any
+
+import numpy as np
+
+from groundstation.calibration.mapping import ProfileMapper
+from groundstation.course.course import Course, gate_frame
+from groundstation.flight.hand_pilot import HandPilot
+from groundstation.flight.kill import KillSwitch, confirmed_kill
+from groundstation.flight.loop import SwarmLoop
+from groundstation.hands.clutch import Clutch
+from groundstation.hands.sources.base import HandSource
+from groundstation.link.fleet import Fleet
+from groundstation.swarm.leader import DofCommand, LeaderCommander, LeaderConfig
+from groundstation.tui.keyboard import KeyboardPilot
+from groundstation.tui.view import FlightView, VehicleRow
+
+
+def _pct(values: list[float], q: float) -> float:
+    return float(np.percentile(values[-500:], q)) * 1000 if values else 0.0
+
+
+class FlightSession:
+    def __init__(self, fleet: Fleet, sysids: list[int], course: Course | None = None,
+                 mapper: ProfileMapper | None = None, hand_source: HandSource | None = None,
+                 clutch: Clutch | None = None, takeoff_alt_m: float = 4.0,
+                 tlog: str | None = None) -> None:  # fmt: skip
+        self.fleet = fleet
+        self.sysids = list(sysids)
+        self.course = course
+        self.mapper = mapper
+        self.hand_source = hand_source
+        self.keyboard = KeyboardPilot()
+        self.hands = HandPilot(hand_source, mapper, clutch or Clutch("always")) if hand_source and mapper else None
+        self.source = "hands" if self.hands is not None else "keyboard"
+        self.held = False
+        self.takeoff_alt_m = takeoff_alt_m
+        self.tlog = tlog
+        self.kill_switch = KillSwitch()
+        self.loop = SwarmLoop(fleet, self.sysids, self.command, course=course, leader_config=self._config())
+        if self.hands is not None:
+            self.hands.commander = self.loop.commander
+        self._alerts: collections.deque[str] = collections.deque(maxlen=200)
+        self._texts: dict[int, str] = {}
+        self._lost: dict[int, bool] = {}
+        self._last: DofCommand | None = None
+        self._task: asyncio.Task[None] | None = None
+        self._stop = False
+        self._was_holding = False
+
+    # ------------------------------------------------------------------ commands
+
+    def _config(self) -> LeaderConfig:
+        if self.source == "hands" and self.mapper is not None:
+            return self.mapper.leader_config()
+        return KeyboardPilot.leader_config()
+
+    def command(self, now: float) -> DofCommand | None:
+        if self.held:
+            self._last = None
+            return None
+        cmd = self.hands(now) if self.source == "hands" and self.hands is not None else self.keyboard(now)
+        self._last = cmd
+        return cmd
+
+    def switch_source(self, to: str | None = None) -> str:
+        """Hands <-> keyboard; the swarm's reference carries over (no jump), hands re-engage."""
+        target = to or ("keyboard" if self.source == "hands" else "hands")
+        if target == "hands" and self.hands is None:
+            self.alert("no hand source in this session")
+            return self.source
+        if target == self.source:
+            return self.source
+        self.source = target
+        old = self.loop.commander
+        new = LeaderCommander(self._config(), old.target.copy())
+        new.target = old.target.copy()
+        new.spread = new.spread_origin = old.spread
+        self.loop.commander = new
+        if self.hands is not None:
+            self.hands.commander = new
+            self.hands.clutch.release()  # the next frame engages afresh: bumpless
+        self.keyboard.release_all()
+        self.alert(f"control: {target}")
+        return target
+
+    def key(self, key: str, now: float) -> bool:
+        """A flying key; it takes over from the hands."""
+        if not self.keyboard.press(key, now) and key not in ("q", "e"):
+            return False
+        if self.source != "keyboard":
+            self.switch_source("keyboard")
+            self.keyboard.press(key, now)
+        return True
+
+    def toggle_hold(self) -> bool:
+        self.held = not self.held
+        self.alert("HOLD: the swarm holds its position" if self.held else "hold released")
+        return self.held
+
+    async def takeoff_all(self) -> None:
+        self.alert(f"take off all to {self.takeoff_alt_m:.0f} m")
+        out = await self.fleet.each(lambda s: self.fleet.enter_external_control(s, self.takeoff_alt_m), self.sysids)
+        for sysid, o in out.items():
+            if not o.ok:
+                self.alert(f"vehicle {sysid}: take-off failed: {o.error}")
+
+    async def land_all(self) -> None:
+        self.held = True
+        self.alert("land all")
+        await self._each(self.fleet.land, "land")
+
+    async def rtl_all(self) -> None:
+        self.held = True
+        self.alert("return to launch: all")
+        await self._each(self.fleet.rtl, "RTL")
+
+    async def _each(self, fn: Any, what: str) -> None:
+        out = await self.fleet.each(fn, self.sysids)
+        for sysid, o in out.items():
+            if not o.ok:
+                self.alert(f"vehicle {sysid}: {what} failed: {o.error}")
+
+    async def kill_request(self) -> bool:
+        """First press arms (a warning shows), a second within 1 s force-disarms every vehicle."""
+        now = self.fleet.now()
+        result = await confirmed_kill(self.kill_switch, self.fleet, now)
+        if result is None:
+            self.alert("KILL armed: press again within 1 s to stop all motors")
+            return False
+        self.alert("KILL: every vehicle force-disarmed")
+        return True
+
+    # --------------------------------------------------------------- lifecycle
+
+    async def start(self) -> None:
+        self._task = asyncio.create_task(self.loop.run(lambda: self._stop, 1e9))
+
+    async def stop(self) -> None:
+        self._stop = True
+        if self._task is not None:
+            await asyncio.gather(self._task, return_exceptions=True)
+
+    # --------------------------------------------------------------------- view
+
+    def alert(self, text: str) -> None:
+        self._alerts.append(f"{self.fleet.now():7.1f}  {text}")
+
+    def view(self) -> FlightView:
+        now = self.fleet.now()
+        rows = []
+        rates = self.fleet.setpoint_rates() if hasattr(self.fleet, "setpoint_rates") else {}
+        for k, sysid in enumerate(self.sysids):
+            s = self.fleet.snapshot(sysid)
+            pos = s.pos_enu_m or (0.0, 0.0, 0.0)
+            vel = s.vel_enu_mps or (0.0, 0.0, 0.0)
+            rows.append(VehicleRow(sysid, "leader" if k == 0 else "follower", s.mode, s.armed,
+                                   float(s.relative_alt_m if s.relative_alt_m is not None else pos[2]),
+                                   float(np.linalg.norm(vel)), s.battery_remaining, s.heartbeat_age_s,
+                                   s.packet_loss, float(rates.get(sysid, 0.0)), pos, vel, s.lost))  # fmt: skip
+            if s.last_text and self._texts.get(sysid) != s.last_text:
+                self._texts[sysid] = s.last_text
+                self.alert(f"vehicle {sysid}: {s.last_text}")
+            if self._lost.get(sysid, False) != s.lost:
+                self._lost[sysid] = s.lost
+                self.alert(f"vehicle {sysid}: link {'LOST' if s.lost else 'back'}")
+        holding = self.loop.last_report is not None and bool(self.loop.last_report.held)
+        if holding and not self._was_holding and not self.held:
+            self.alert("safety: input stale or leader lost, holding")
+        self._was_holding = holding
+        cmd = self._last
+        modes = tuple(("P" if self.loop.commander.config.__getattribute__(n).mode == "position" else "V")
+                      for n in ("x", "y", "z", "spread"))  # fmt: skip
+        tracking, conf, clutch = "", None, ""
+        if self.source == "hands" and self.hand_source is not None:
+            h = self.hand_source.health()
+            tracking = f"{' '.join(h.tracked) or 'no hands'} {h.rate_hz:3.0f} Hz"
+            conf = h.confidence
+            clutch = "engaged" if self.hands is not None and self.hands.clutch.engaged else "released"
+        elif self.source == "keyboard":
+            tracking = "arrows/WASD x-y, R/F up-down, Q/E spread"
+        stats = self.loop.stats
+        ticks = stats.ticks
+        loop_rate = 1.0 / self.loop.dt if ticks else 0.0
+        alerts = list(self._alerts)
+        self._alerts.clear()
+        return FlightView(
+            t_s=now, vehicles=rows, dof=tuple(cmd.vector()) if cmd is not None else (0.0, 0.0, 0.0, 0.0),
+            dof_modes=modes, source=self.source, tracking=tracking, confidence=conf, clutch=clutch,  # type: ignore[arg-type]
+            held=self.held, loop_rate_hz=loop_rate, jitter_p99_ms=_pct(stats.jitter_s, 99),
+            latency_p99_ms=_pct(stats.latency_s, 99), tlog=self.tlog, kill_warning=self.kill_switch.warning(now),
+            alerts=alerts, gates=self._gates(), spheres=self._spheres(),
+        )  # fmt: skip
+
+    def _gates(self) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
+        if self.course is None:
+            return []
+        out = []
+        for g in self.course.gates:
+            across, _ = gate_frame(g)
+            c = np.array(g.center_enu_m)
+            half = across * g.width_m / 2
+            out.append((tuple(c - half), tuple(c + half)))
+        return out
+
+    def _spheres(self) -> list[tuple[float, float, float, float]]:
+        if self.course is None:
+            return []
+        return [(*s.center_enu_m, s.radius_m) for s in self.course.world.spheres]
