@@ -92,8 +92,11 @@ async def test_takeoff_asks_first():
     async with app.run_test(size=(100, 36)) as pilot:
         await pilot.pause(0.2)
         await pilot.press("t")
-        await pilot.pause(0.1)
+        await pilot.pause(0.35)  # the 10 Hz refresh goes on behind the dialog
         assert isinstance(app.screen, Confirm) and "takeoff" not in s.calls
+        s.now = 5.0
+        await pilot.pause(0.25)
+        assert app.last_view is not None and app.last_view.t_s == 5.0
         await pilot.press("n")
         await pilot.pause(0.1)
         assert "takeoff" not in s.calls

@@ -115,7 +115,7 @@ class SwarmLoop:
             ref = self.commander.update(fresh, self.dt)
         else:
             self.commander.hold_at(pos[0])
-            ref = self.commander.update(DofCommand(t_s=now), 0.0)
+            ref = self.commander.reference()  # hold: not a zero command (position DoFs would go home)
             self.stats.holds += 1
         # Leash: a velocity-mode reference must not run away while the safety layer (a fence, an
         # obstacle) holds the leader back, or the swarm would lurch when released.

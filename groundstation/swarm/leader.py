@@ -90,6 +90,10 @@ class LeaderCommander:
         self.spread = min(max(self.spread, cfg.spread_min_m), cfg.spread_max_m)
         return LeaderReference(self.target.copy(), vel, self.spread)
 
+    def reference(self) -> LeaderReference:
+        """The reference as it stands, not moving (what a hold flies to)."""
+        return LeaderReference(self.target.copy(), np.zeros(3), self.spread)
+
     def rereference(self, cmd: DofCommand) -> None:
         """Bumpless engage: move the origin of every position-mode DoF so that ``cmd`` maps to
         where the reference is now (the swarm does not jump to wherever the command points)."""

@@ -16,6 +16,7 @@ from typing import ClassVar, Protocol
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
+from textual.css.query import NoMatches
 from textual.screen import ModalScreen
 from textual.widgets import Footer, Label, Static
 
@@ -28,7 +29,8 @@ REFRESH_S = 0.1
 class Session(Protocol):
     """What the flight screen drives (``groundstation.tui.session.FlightSession``)."""
 
-    source: str
+    @property
+    def source(self) -> str: ...
 
     def view(self) -> FlightView: ...
     def toggle_hold(self) -> bool: ...
@@ -120,16 +122,22 @@ class FlightApp(App[None]):
             return
         view = self.session.view()
         self.last_view = view
-        self.query_one("#kill", KillBanner).show(view)
-        self.query_one("#top", SwarmPlot).show(view)
-        self.query_one("#side", SwarmPlot).show(view)
-        self.query_one("#vehicles", VehicleTable).show(view)
-        self.query_one("#dof", DofPanel).show(view)
-        self.query_one("#alerts", AlertLog).show(view)
-        self.query_one("#status", StatusBar).show(view)
+        # The flight screen's widgets, looked up on the flight screen itself: a confirmation
+        # dialog on top must not stop the refresh (nor make it fail).
+        screen = self.screen_stack[0] if self.screen_stack else None
+        if screen is None:
+            return
+        try:
+            widgets = [screen.query_one(f"#{name}") for name in ("kill", "top", "side", "vehicles", "dof", "alerts",
+                                                                  "status")]  # fmt: skip
+            detail = screen.query_one("#detail", Static)
+        except NoMatches:
+            return  # not composed yet, or shutting down
+        for w in widgets:
+            w.show(view)  # type: ignore[attr-defined]
         if view.vehicles:
             v = view.vehicles[self.selected % len(view.vehicles)]
-            self.query_one("#detail", Static).update(
+            detail.update(
                 f"vehicle {v.sysid} ({v.role}): {v.mode}, {'armed' if v.armed else 'disarmed'}, "
                 f"position {v.pos_enu_m[0]:.1f} {v.pos_enu_m[1]:.1f} {v.pos_enu_m[2]:.1f} m ENU, "
                 f"{v.speed_mps:.1f} m/s, heartbeat {v.heartbeat_age_s:.1f} s ago"

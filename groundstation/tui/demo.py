@@ -29,6 +29,7 @@ if TYPE_CHECKING:
 
 REACH_M = 1.4  # how far (in swarm metres) the operator's hand goes from centre before re-gripping
 RETURN_MPS = 2.0  # how fast the released hand comes back to centre (in swarm metres per second)
+SETTLE_S = 0.6  # the hand rests at centre this long before gripping again (longer than the operator's lag)
 
 
 class RegripOperator:
@@ -39,6 +40,7 @@ class RegripOperator:
         self.clutch = clutch
         self.hand = np.zeros(4)
         self.returning = False
+        self._centred_at: float | None = None
         self._t: float | None = None
         self.regrips = 0
 
@@ -49,8 +51,14 @@ class RegripOperator:
             dist = float(np.linalg.norm(self.hand))
             step = RETURN_MPS * dt
             self.hand = np.zeros(4) if dist <= step else self.hand * (1 - step / dist)
-            if dist <= step:
+            if dist <= step and self._centred_at is None:
+                self._centred_at = t
+            # Grip again only once the hand has visibly settled: the rendered hand lags the
+            # intent by the operator's reaction time, and gripping while it still moves would
+            # take that motion as a command.
+            if self._centred_at is not None and t - self._centred_at >= SETTLE_S:
                 self.returning = False
+                self._centred_at = None
                 self.clutch.key_held = True
                 self.regrips += 1
             return self.hand.copy(), np.zeros(4)
@@ -101,21 +109,24 @@ async def _run(args: argparse.Namespace, mapper: ProfileMapper, course: Course) 
     from groundstation.link.fleet import Fleet, FleetConfig
     from groundstation.tui.app import FlightApp
     from groundstation.tui.session import FlightSession
+    from groundstation.tui.threaded import SessionThread, ThreadedSession
 
     launch = launch_sitl(args.drones, args.autopilot, 1.0, course.path)
     fleet = Fleet(FleetConfig(connections=(launch.connection,), swarm_origin=SITL_ORIGIN))
     holder: dict[str, object] = {}
+    thread = SessionThread()
 
-    async def setup() -> FlightSession:
+    async def build() -> FlightSession:
+        """On the session's own loop: the fleet, the hands, the session."""
         await fleet.start()
         ids = await fleet.wait_for_vehicles(args.drones, 30)
         clutch = Clutch("key")
         pilot = CoursePilot(course)
-        gains = np.array([2.0, 2.0, 1.0, 1.0])  # the course pilot's DoF command units, m/s
+        gains = np.array([1.2, 1.2, 0.6, 0.6])  # how fast the operator moves the hand (swarm m/s) at full wish
 
         def wish(t: float) -> np.ndarray:
             session = holder.get("session")
-            if session is None:
+            if session is None or not session.flying:  # type: ignore[attr-defined]
                 return np.zeros(4)
             cmd = session.loop.commander  # type: ignore[attr-defined]
             return pilot.command(cmd.target, cmd.spread, t).vector() * gains
@@ -133,8 +144,14 @@ async def _run(args: argparse.Namespace, mapper: ProfileMapper, course: Course) 
         asyncio.get_running_loop().create_task(session.takeoff_all())
         return session
 
-    async def teardown() -> None:
+    async def close() -> None:
         await fleet.close()
+
+    async def setup() -> ThreadedSession:
+        thread.start()
+        return ThreadedSession(await thread.call(build()), thread, close)
+
+    async def teardown() -> None:
         launch.stop()
 
     app = FlightApp(setup, fleet.now, teardown)
@@ -148,6 +165,7 @@ async def _run(args: argparse.Namespace, mapper: ProfileMapper, course: Course) 
     try:
         await app.run_async()
     finally:
+        thread.stop()
         if launch.proc.poll() is None:
             launch.stop()
     return 0

@@ -110,20 +110,30 @@ class FlightSession:
         return self.held
 
     async def takeoff_all(self) -> None:
+        """Arm and climb every vehicle under external control, then start the control loop (it
+        would otherwise hold them where they stand while they climb)."""
+        await self._stop_loop()
         self.alert(f"take off all to {self.takeoff_alt_m:.0f} m")
         out = await self.fleet.each(lambda s: self.fleet.enter_external_control(s, self.takeoff_alt_m), self.sysids)
         for sysid, o in out.items():
             if not o.ok:
                 self.alert(f"vehicle {sysid}: take-off failed: {o.error}")
+        # The climb may still be finishing: the reference starts over the leader at the take-off height.
+        start = self.loop._positions()[0][0].copy()
+        start[2] = max(float(start[2]), self.takeoff_alt_m)
+        self.loop.commander.hold_at(start)
+        self.loop.commander.origin = start.copy()
+        self._start_loop()
+        self.alert("airborne: the control loop flies the swarm")
 
     async def land_all(self) -> None:
-        self.held = True
         self.alert("land all")
+        await self._stop_loop()
         await self._each(self.fleet.land, "land")
 
     async def rtl_all(self) -> None:
-        self.held = True
         self.alert("return to launch: all")
+        await self._stop_loop()
         await self._each(self.fleet.rtl, "RTL")
 
     async def _each(self, fn: Any, what: str) -> None:
@@ -144,13 +154,27 @@ class FlightSession:
 
     # --------------------------------------------------------------- lifecycle
 
-    async def start(self) -> None:
+    def _start_loop(self) -> None:
+        self._stop = False
         self._task = asyncio.create_task(self.loop.run(lambda: self._stop, 1e9))
 
-    async def stop(self) -> None:
+    async def _stop_loop(self) -> None:
         self._stop = True
         if self._task is not None:
             await asyncio.gather(self._task, return_exceptions=True)
+            self._task = None
+
+    @property
+    def flying(self) -> bool:
+        return self._task is not None
+
+    async def start(self) -> None:
+        """The control loop starts with the take-off (see :meth:`takeoff_all`)."""
+
+    async def stop(self) -> None:
+        await self._stop_loop()
+        if self.hand_source is not None:
+            await self.hand_source.stop()
 
     # --------------------------------------------------------------------- view
 
@@ -175,9 +199,10 @@ class FlightSession:
             if self._lost.get(sysid, False) != s.lost:
                 self._lost[sysid] = s.lost
                 self.alert(f"vehicle {sysid}: link {'LOST' if s.lost else 'back'}")
-        holding = self.loop.last_report is not None and bool(self.loop.last_report.held)
-        if holding and not self._was_holding and not self.held:
-            self.alert("safety: input stale or leader lost, holding")
+        holding = self.flying and self.loop.last_report is not None and bool(self.loop.last_report.held)
+        released = self.source == "hands" and self.hands is not None and not self.hands.clutch.engaged
+        if holding and not self._was_holding and not self.held and not released:
+            self.alert(f"safety: {self.loop.last_report.held if self.loop.last_report else 'holding'}")
         self._was_holding = holding
         cmd = self._last
         modes = tuple(("P" if self.loop.commander.config.__getattribute__(n).mode == "position" else "V")
