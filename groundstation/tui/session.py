@@ -58,6 +58,7 @@ class FlightSession:
         self._task: asyncio.Task[None] | None = None
         self._stop = False
         self._was_holding = False
+        self._sent_prev: tuple[float | None, dict[int, int]] = (None, {})
 
     # ------------------------------------------------------------------ commands
 
@@ -184,7 +185,7 @@ class FlightSession:
     def view(self) -> FlightView:
         now = self.fleet.now()
         rows = []
-        rates = self.fleet.setpoint_rates() if hasattr(self.fleet, "setpoint_rates") else {}
+        rates = self._setpoint_rates(now)
         for k, sysid in enumerate(self.sysids):
             s = self.fleet.snapshot(sysid)
             pos = s.pos_enu_m or (0.0, 0.0, 0.0)
@@ -227,6 +228,15 @@ class FlightSession:
             latency_p99_ms=_pct(stats.latency_s, 99), tlog=self.tlog, kill_warning=self.kill_switch.warning(now),
             alerts=alerts, gates=self._gates(), spheres=self._spheres(),
         )  # fmt: skip
+
+    def _setpoint_rates(self, now: float) -> dict[int, float]:
+        """Setpoints sent per second to each vehicle, over the time since the previous view."""
+        sent = {s: self.fleet.vehicles[s].stream.sent for s in self.sysids if s in self.fleet.vehicles}
+        last_t, last = self._sent_prev
+        self._sent_prev = (now, sent)
+        if last_t is None or now <= last_t:
+            return {}
+        return {s: (n - last.get(s, n)) / (now - last_t) for s, n in sent.items()}
 
     def _gates(self) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
         if self.course is None:
