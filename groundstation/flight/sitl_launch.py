@@ -56,6 +56,7 @@ def separate_cpus(sim_pid: int) -> None:
 class SitlLaunch:
     proc: subprocess.Popen[bytes]
     gcs_port: int
+    api_base_port: int
     summary_path: Path
 
     @property
@@ -68,17 +69,24 @@ class SitlLaunch:
             self.proc.wait(15)
         except subprocess.TimeoutExpired:
             self.proc.kill()
+            self.proc.wait()
 
 
-def launch_sitl(drones: int, autopilot: str = "px4", speed: float = 1.0, world: Path | None = None) -> SitlLaunch:
+def launch_sitl(drones: int, autopilot: str = "px4", speed: float = 1.0, world: Path | None = None,
+                extra: list[str] | None = None, summary: Path | None = None,
+                pin: bool = True) -> SitlLaunch:  # fmt: skip
+    """Start ``python -m sitl`` on a free block of loopback ports. ``summary`` (default: a new
+    temporary file) receives its ground-truth summary; with ``pin`` the simulator and this
+    process get separate CPUs (see :func:`separate_cpus`)."""
     base = free_udp_block(drones + 1)
     gcs_port = base + drones
-    summary = Path(tempfile.mkdtemp(prefix="gs-sitl-")) / "sitl-summary.json"
+    summary = summary or Path(tempfile.mkdtemp(prefix="gs-sitl-")) / "sitl-summary.json"
     cmd = [sys.executable, "-m", "sitl", "--drones", str(drones), "--autopilot", autopilot, "--speed", str(speed),
            "--gcs-port", str(gcs_port), "--api-base-port", str(base), "--gcs-local-base", "0",
-           "--api-local-base", "0", "--quiet", "--summary", str(summary)]  # fmt: skip
+           "--api-local-base", "0", "--quiet", "--summary", str(summary), "--force", *(extra or [])]  # fmt: skip
     if world is not None:
         cmd += ["--world", str(world)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    separate_cpus(proc.pid)
-    return SitlLaunch(proc, gcs_port, summary)
+    if pin:
+        separate_cpus(proc.pid)
+    return SitlLaunch(proc, gcs_port, base, summary)

@@ -9,9 +9,10 @@ from pathlib import Path
 
 import pytest
 
+from groundstation.flight.sitl_launch import free_udp_block
 from groundstation.link.fleet import Fleet, FleetConfig
 
-from .sitl_process import free_port_block, run_sitl
+from .sitl_process import run_sitl
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(90)]
 
@@ -24,7 +25,7 @@ def _mavproxy() -> str | None:
 @pytest.mark.skipif(_mavproxy() is None, reason="MAVProxy is not installed (pip install --no-deps mavproxy pyserial)")
 async def test_fly_through_mavproxy(tmp_path: Path):
     with run_sitl(1, "px4", speed=2.0) as sitl:
-        out_port = free_port_block(1)
+        out_port = free_udp_block(1)
         router = subprocess.Popen(
             [sys.executable, str(_mavproxy()), f"--master=udpin:127.0.0.1:{sitl.gcs_port}",
              f"--out=udpout:127.0.0.1:{out_port}", "--daemon", "--non-interactive",
