@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from groundstation.calibration.schedule import DOF_INDEX
 from groundstation.hands.features import FEATURE_NAMES, features
 from groundstation.hands.recording import Recording
 
@@ -66,15 +65,6 @@ class Dataset:
             # Trapezoid from the maneuver's first sample.
             mid = np.vstack([np.zeros((1, dev.shape[1])), (dev[1:] + dev[:-1]) / 2])
             out[rows] = np.cumsum(mid * dt[:, None], axis=0)
-        return out
-
-    def start_values(self) -> np.ndarray:
-        """(n, 4) the target at the start of each row's maneuver."""
-        out = np.zeros_like(self.Y)
-        for m in range(self.n_maneuvers):
-            rows = np.nonzero(self.segment == m)[0]
-            if len(rows):
-                out[rows] = self.Y[rows[0]]
         return out
 
 
@@ -142,15 +132,15 @@ def build(rec: Recording, grid_hz: float | None = None) -> Dataset:
         rows = segs == m
         if rows.any():
             first = rows & (ts < ts[rows][0] + NEUTRAL_WINDOW_S)
-            neutral[m] = _nanmedian(Xs[first])
-    neutral = np.where(np.isnan(neutral), _nanmedian(Xs), neutral)
+            neutral[m] = nanmedian(Xs[first])
+    neutral = np.where(np.isnan(neutral), nanmedian(Xs), neutral)
     rate = grid_hz or rec.rate_hz
     dofs = [m.dof for m in rec.maneuvers]
     # Maneuvers with no frames keep their index (so segment numbers match the recording) but no rows.
     return Dataset(ts, Xs, Ys, segs.astype(int), dofs, neutral, float(rate))
 
 
-def _nanmedian(a: np.ndarray) -> np.ndarray:
+def nanmedian(a: np.ndarray) -> np.ndarray:
     """Column medians ignoring NaN; NaN for a column with no value (without numpy's warning)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
@@ -165,7 +155,3 @@ def _resample(t: np.ndarray, col: np.ndarray, tt: np.ndarray, idx: np.ndarray) -
     near = np.where(np.abs(t[idx] - tt) < np.abs(t[idx - 1] - tt), idx, idx - 1)
     out[~ok[near]] = np.nan
     return out
-
-
-def dof_index(dof: str) -> int:
-    return DOF_INDEX[dof]

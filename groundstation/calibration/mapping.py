@@ -14,11 +14,12 @@ the caller holds it (stale input means hold, never repeat the last command).
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
+from groundstation.calibration.dataset import nanmedian
+from groundstation.calibration.model import r2
 from groundstation.calibration.profile import Profile
 from groundstation.hands.features import FEATURE_INDEX, features
 from groundstation.hands.filter import OneEuro
@@ -79,9 +80,7 @@ class ProfileMapper:
         track = rest_frames.track if isinstance(rest_frames, Recording) else HandTrack.from_frames(rest_frames)
         if len(track) == 0:
             return False
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            pose = np.nanmedian(features(track)[:, self.columns], axis=0)
+        pose = nanmedian(features(track)[:, self.columns])
         if not np.isfinite(pose).all():
             return False
         for dof, m in self.models.items():
@@ -217,12 +216,7 @@ def evaluate(profile: Profile, rec: Recording) -> dict[str, dict[str, float | st
         result[d] = {
             "mode": m.mode,
             "trusted": m.trusted,
-            "r2": _r2(lagged[ok], pred[ok, j]),
-            "r2_raw": _r2(y[ok], pred[ok, j]),
+            "r2": r2(lagged[ok], pred[ok, j]),
+            "r2_raw": r2(y[ok], pred[ok, j]),
         }
     return result
-
-
-def _r2(y: np.ndarray, p: np.ndarray) -> float:
-    ss = float(np.sum((y - y.mean()) ** 2)) if len(y) else 0.0
-    return 1.0 - float(np.sum((y - p) ** 2)) / ss if ss > 0 else float("nan")

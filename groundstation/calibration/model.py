@@ -89,7 +89,8 @@ def ridge_bic(Z: np.ndarray, y: np.ndarray, n_eff: float | None = None,
 
 
 def r2(y: np.ndarray, pred: np.ndarray) -> float:
-    ss = float(np.sum((y - y.mean()) ** 2))
+    """Coefficient of determination; NaN when ``y`` does not vary (or is empty)."""
+    ss = float(np.sum((y - y.mean()) ** 2)) if len(y) else 0.0
     return 1.0 - float(np.sum((y - pred) ** 2)) / ss if ss > 0 else float("nan")
 
 

@@ -66,9 +66,6 @@ class Recording:
     def rate_hz(self) -> float:
         return (len(self) - 1) / self.duration_s if self.duration_s > 0 else 0.0
 
-    def header(self) -> dict[str, Any]:
-        return header_dict(self.source, self.maneuvers, self.meta)
-
 
 def header_dict(source: str, maneuvers: list[Maneuver], meta: dict[str, Any]) -> dict[str, Any]:
     return {

@@ -52,7 +52,6 @@ class Source(ABC):
         self._latest: HandFrame | DofCommand | None = None
         self.error: str | None = None
         self.running = False
-        self._waiters: list[asyncio.Future[None]] = []
         self.listeners: list[Callable[[HandFrame | DofCommand], None]] = []  # called with every sample
 
     @classmethod
@@ -72,19 +71,8 @@ class Source(ABC):
         self._times.append(sample.t_s)
         for listener in self.listeners:
             listener(sample)
-        for w in self._waiters:
-            if not w.done():
-                w.set_result(None)
-        self._waiters.clear()
 
     def latest(self) -> HandFrame | DofCommand | None:
-        return self._latest
-
-    async def next_sample(self) -> HandFrame | DofCommand | None:
-        """Wait for the next published sample."""
-        fut: asyncio.Future[None] = asyncio.get_running_loop().create_future()
-        self._waiters.append(fut)
-        await fut
         return self._latest
 
     def health(self) -> SourceHealth:

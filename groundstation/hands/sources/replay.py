@@ -62,7 +62,6 @@ class ReplaySource(HandSource, TaskSource):
             return
         t_first = frames[0].t_s
         span = frames[-1].t_s - t_first
-        lap = 0
         while self.running:
             wall0 = self.clock()
             for f in frames:
@@ -72,7 +71,6 @@ class ReplaySource(HandSource, TaskSource):
                     await asyncio.sleep(delay)
                 # Re-stamped on this source's clock: a consumer measures age against it.
                 self.publish(HandFrame(self.clock(), f.right, f.left, None))
-            lap += 1
             if not self.loop:
                 break
             await asyncio.sleep(max(span / max(len(frames) - 1, 1), 0.0) / self.speed)
