@@ -23,7 +23,7 @@ from groundstation.hands.clutch import Clutch
 from groundstation.hands.sources.base import HandSource
 from groundstation.link.fleet import Fleet
 from groundstation.swarm.leader import DofCommand, LeaderCommander, LeaderConfig
-from groundstation.tui.keyboard import KeyboardPilot
+from groundstation.tui.keyboard import KEYS, KeyboardPilot
 from groundstation.tui.view import FlightView, VehicleRow
 
 
@@ -59,6 +59,7 @@ class FlightSession:
         self._stop = False
         self._was_holding = False
         self._sent_prev: tuple[float | None, dict[int, int]] = (None, {})
+        self._ticks_prev: tuple[float | None, int] = (None, 0)
 
     # ------------------------------------------------------------------ commands
 
@@ -85,8 +86,7 @@ class FlightSession:
             return self.source
         self.source = target
         old = self.loop.commander
-        new = LeaderCommander(self._config(), old.target.copy())
-        new.target = old.target.copy()
+        new = LeaderCommander(self._config(), old.target)
         new.spread = new.spread_origin = old.spread
         self.loop.commander = new
         if self.hands is not None:
@@ -98,12 +98,9 @@ class FlightSession:
 
     def key(self, key: str, now: float) -> bool:
         """A flying key; it takes over from the hands."""
-        if not self.keyboard.press(key, now) and key not in ("q", "e"):
-            return False
-        if self.source != "keyboard":
+        if self.source != "keyboard" and key in KEYS:
             self.switch_source("keyboard")
-            self.keyboard.press(key, now)
-        return True
+        return self.keyboard.press(key, now)
 
     def toggle_hold(self) -> bool:
         self.held = not self.held
@@ -206,8 +203,8 @@ class FlightSession:
             self.alert(f"safety: {self.loop.last_report.held if self.loop.last_report else 'holding'}")
         self._was_holding = holding
         cmd = self._last
-        modes = tuple(("P" if self.loop.commander.config.__getattribute__(n).mode == "position" else "V")
-                      for n in ("x", "y", "z", "spread"))  # fmt: skip
+        cfg = self.loop.commander.config
+        modes = tuple("P" if getattr(cfg, n).mode == "position" else "V" for n in ("x", "y", "z", "spread"))
         tracking, conf, clutch = "", None, ""
         if self.source == "hands" and self.hand_source is not None:
             h = self.hand_source.health()
@@ -217,10 +214,13 @@ class FlightSession:
         elif self.source == "keyboard":
             tracking = "arrows/WASD x-y, R/F up-down, Q/E spread"
         stats = self.loop.stats
-        ticks = stats.ticks
-        loop_rate = 1.0 / self.loop.dt if ticks else 0.0
-        alerts = list(self._alerts)
-        self._alerts.clear()
+        # The loop's rate as measured over the time since the previous view, not its nominal rate.
+        last_t, last_ticks = self._ticks_prev
+        self._ticks_prev = (now, stats.ticks)
+        loop_rate = (stats.ticks - last_ticks) / (now - last_t) if self.flying and last_t and now > last_t else 0.0
+        alerts = []
+        while self._alerts:  # popleft is atomic: an alert raised meanwhile is kept for the next view
+            alerts.append(self._alerts.popleft())
         return FlightView(
             t_s=now, vehicles=rows, dof=tuple(cmd.vector()) if cmd is not None else (0.0, 0.0, 0.0, 0.0),
             dof_modes=modes, source=self.source, tracking=tracking, confidence=conf, clutch=clutch,  # type: ignore[arg-type]

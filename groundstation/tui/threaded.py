@@ -5,13 +5,16 @@ milliseconds of Python, which would delay a 50 Hz control tick sharing that loop
 loop woke 37 ms late at p99 with the flight screen at 120x40). So the fleet, the control loop
 and the input sources run on a second loop in a thread, and the interpreter is asked to switch
 threads every 0.5 ms instead of 5 ms, so a tick that wakes while the screen paints gets the
-interpreter within about that. The TUI calls the session's coroutines through
-:meth:`SessionThread.call`; its plain methods only read or set fields.
+interpreter within about that. The session's state belongs to its own thread: the TUI runs
+the session's coroutines there (:meth:`SessionThread.call`) and its plain methods too
+(:meth:`SessionThread.run_sync`, waiting a few milliseconds for the loop to take them), so the
+screen never reads a vehicle table or a stats list while the control loop writes it.
 """
 
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures
 import sys
 import threading
 from collections.abc import Awaitable, Callable, Coroutine
@@ -42,6 +45,21 @@ class SessionThread:
         """Run ``coro`` on the session's loop; await its result from the caller's loop."""
         return await asyncio.wrap_future(asyncio.run_coroutine_threadsafe(coro, self.loop))
 
+    def run_sync(self, fn: Callable[..., T], *args: Any, timeout_s: float = 2.0) -> T:
+        """Call ``fn(*args)`` on the session's loop and wait for its result."""
+        if threading.current_thread() is self._thread or not self._thread.is_alive():
+            return fn(*args)
+        done: concurrent.futures.Future[T] = concurrent.futures.Future()
+
+        def run() -> None:
+            try:
+                done.set_result(fn(*args))
+            except BaseException as e:  # handed to the caller
+                done.set_exception(e)
+
+        self.loop.call_soon_threadsafe(run)
+        return done.result(timeout=timeout_s)
+
     def stop(self) -> None:
         if self._thread.is_alive():
             self.loop.call_soon_threadsafe(self.loop.stop)
@@ -57,25 +75,31 @@ class ThreadedSession:
         self.inner = inner
         self.thread = thread
         self.on_stop = on_stop
+        self._view: FlightView | None = None
 
     @property
     def source(self) -> str:
         return str(self.inner.source)
 
     def view(self) -> FlightView:
-        return self.inner.view()
+        try:
+            self._view = self.thread.run_sync(self.inner.view)
+        except TimeoutError:
+            if self._view is None:
+                raise
+        return self._view  # the flight loop was busy beyond the timeout: the previous view stands
 
     def toggle_hold(self) -> bool:
-        return bool(self.inner.toggle_hold())
+        return bool(self.thread.run_sync(self.inner.toggle_hold))
 
     def switch_source(self, to: str | None = None) -> str:
-        return str(self.inner.switch_source(to))
+        return str(self.thread.run_sync(self.inner.switch_source, to))
 
     def key(self, key: str, now: float) -> bool:
-        return bool(self.inner.key(key, now))
+        return bool(self.thread.run_sync(self.inner.key, key, now))
 
     def alert(self, text: str) -> None:
-        self.inner.alert(text)
+        self.thread.run_sync(self.inner.alert, text)
 
     async def takeoff_all(self) -> None:
         await self.thread.call(self.inner.takeoff_all())
