@@ -17,12 +17,14 @@ import numpy as np
 from groundstation.bench.stats import Figure, table
 from groundstation.hands.filter import HandFilter, HandFilterSettings
 from groundstation.hands.frame import Hand, HandFrame
+from groundstation.hands.sources.camera import CAMERA_FILTER
+from groundstation.hands.sources.leap import DEFAULT_FILTER
 
 DEFAULT_SIZES = (60, 90, 120)  # tracker rates, Hz
 SETTINGS = {
     "off": None,
-    "leap default (1.5 Hz, beta 0.01)": HandFilterSettings(),
-    "camera default (1.0 Hz, beta 0.02)": HandFilterSettings(min_cutoff_hz=1.0, beta=0.02),
+    "leap default (1.5 Hz, beta 0.01)": DEFAULT_FILTER,
+    "camera default (1.0 Hz, beta 0.02)": CAMERA_FILTER,
 }
 
 

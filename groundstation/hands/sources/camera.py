@@ -57,6 +57,7 @@ PALM_TEMPLATE_MM = {
 }  # fmt: skip
 SCALE_PAIRS = ((WRIST, INDEX_MCP), (WRIST, PINKY_MCP), (INDEX_MCP, PINKY_MCP))
 PINNED_MEDIAPIPE = "0.10.21"
+CAMERA_FILTER = HandFilterSettings(min_cutoff_hz=1.0, beta=0.02)  # a webcam is noisier than a LEAP: smooth more
 
 
 @dataclass(frozen=True)
@@ -111,7 +112,7 @@ class CameraSource(HandSource):
 
     def __init__(self, device: int = 0, camera: CameraModel | None = None,
                  clock: Callable[[], float] = time.monotonic,
-                 filter_settings: HandFilterSettings | None = HandFilterSettings(min_cutoff_hz=1.0, beta=0.02)) -> None:  # noqa: B008  # fmt: skip
+                 filter_settings: HandFilterSettings | None = CAMERA_FILTER) -> None:  # fmt: skip
         super().__init__(clock, filter_settings)
         self.device = device
         self.camera = camera or CameraModel()
