@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
 import sys
 from collections.abc import Mapping, Sequence
@@ -15,9 +14,8 @@ from groundstation.cliutil import OneLineParser
 
 if TYPE_CHECKING:
     from groundstation.calibration.model import DofModel
-    from groundstation.calibration.schedule import Schedule
+    from groundstation.calibration.run import CalibrationRun
     from groundstation.calibration.session import SessionSource
-    from groundstation.hands.recording import Recording
 
 SOURCES = "synthetic[:PRESET], replay:FILE, leap, camera"
 
@@ -49,7 +47,11 @@ def parser() -> OneLineParser:
         "--profiles-dir", help="where profiles live (default ./profiles if it exists, else the user data dir)"
     )
     p.add_argument("--recordings-dir", help="where session recordings go (default: beside the profiles dir)")
-    p.add_argument("--headless", action="store_true", help="text progress only (the calibration screen is the TUI's)")
+    p.add_argument(
+        "--headless",
+        action="store_true",
+        help="text progress and prompts instead of the calibration screen (the default without a terminal)",
+    )
     p.add_argument("--speed", type=_speed, default=1.0, help="session clock rate for synthetic input (0 = no waiting)")
     p.add_argument(
         "--nuisance", choices=["mild", "hard"], default="mild", help="synthetic operator's tracking nuisances"
@@ -131,63 +133,76 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.error(f"argument --repeat-untrusted: expected 0..5, got {args.repeat_untrusted}")
     out = sys.stdout
     if args.from_recording is not None:
+        from groundstation.calibration.run import build_profile
+
         try:
             rec = read_recording(args.from_recording)
             models = fit(rec, args.method)
         except (RecordingError, ValueError) as e:
             p.error(str(e))
-        rec_path = args.from_recording
-    else:
+        out.write(f"fit ({args.method}):\n{result_table(models)}\n")
         try:
-            source = _source(args.input, args.nuisance, args.seed)
-        except ValueError as e:
+            path = prof.save_profile(build_profile(name, models, args.method, rec, args.from_recording, pdir), target,
+                                     force=args.force)  # fmt: skip
+        except OSError as e:
             p.error(str(e))
-        replayed = getattr(source, "recording", None)
-        if args.order:
-            order = tuple(args.order.split(","))
-        elif replayed is not None:  # replay the recorded session's own schedule
-            order = tuple(m.name for m in replayed.maneuvers[: len(DEFAULT_ORDER)])
-        else:
-            order = DEFAULT_ORDER
-        bad = [m for m in order if m not in MANEUVERS]
-        if bad:
-            p.error(f"argument --order: unknown maneuver {bad[0]!r} (expected {', '.join(MANEUVERS)})")
-        rdir = Path(args.recordings_dir) if args.recordings_dir else prof.recordings_dir(pdir)
-        stamp = datetime.now(UTC).strftime("%Y-%m-%dT%H-%M-%S")
-        rec_path = rdir / f"{name}-{stamp}.jsonl.gz"
-        try:
-            rec, models = _run_session(source, Schedule(order), rec_path, name, args, out)
-        except (FileExistsRefused, ValueError, RuntimeError) as e:
-            p.error(str(e))
-        except KeyboardInterrupt:
-            out.write("\ncalibration cancelled; nothing saved but the partial recording\n")
-            return 130
-        out.write(f"recording: {rec_path} ({len(rec)} frames, {rec.duration_s:.0f} s, {rec.rate_hz:.0f} Hz)\n")
-    out.write(f"fit ({args.method}):\n{result_table(models)}\n")
-    rec_ref = str(rec_path)
-    with contextlib.suppress(ValueError):
-        rec_ref = str(Path(rec_path).resolve().relative_to(pdir.resolve().parent))
-    profile = prof.Profile(name, models, args.method, recording=rec_ref,
-                      meta={"source": rec.source, "frames": len(rec), "rate_hz": round(rec.rate_hz, 2)})  # fmt: skip
+        _saved(path, models, out)
+        return 0
     try:
-        path = prof.save_profile(profile, target, force=args.force)
-    except (FileExistsError, OSError) as e:
+        source = _source(args.input, args.nuisance, args.seed)
+    except ValueError as e:
         p.error(str(e))
+    replayed = getattr(source, "recording", None)
+    if args.order:
+        order = tuple(args.order.split(","))
+    elif replayed is not None:  # replay the recorded session's own schedule
+        order = tuple(m.name for m in replayed.maneuvers[: len(DEFAULT_ORDER)])
+    else:
+        order = DEFAULT_ORDER
+    bad = [m for m in order if m not in MANEUVERS]
+    if bad:
+        p.error(f"argument --order: unknown maneuver {bad[0]!r} (expected {', '.join(MANEUVERS)})")
+    rdir = Path(args.recordings_dir) if args.recordings_dir else prof.recordings_dir(pdir)
+    stamp = datetime.now(UTC).strftime("%Y-%m-%dT%H-%M-%S")
+    rec_path = rdir / f"{name}-{stamp}.jsonl.gz"
+    from groundstation.calibration.run import CalibrationRun
+
+    try:
+        run = CalibrationRun(name, source, Schedule(order), rec_path, target, args.method, args.speed, args.force,
+                             pdir)  # fmt: skip
+    except FileExistsRefused as e:
+        p.error(str(e))
+    if not args.headless and sys.stdout.isatty() and sys.stdin.isatty():
+        from groundstation.tui.calibrate import run_screen
+
+        return run_screen(run, args.input)
+    try:
+        models = _run_text(run, args, out)
+        path = run.save()
+    except (FileExistsRefused, FileExistsError, ValueError, RuntimeError, OSError) as e:
+        p.error(str(e))
+    except KeyboardInterrupt:
+        run.cancel()
+        out.write("\ncalibration cancelled; nothing saved but the partial recording\n")
+        return 130
+    final = run.recording
+    assert final is not None
+    out.write(f"recording: {rec_path} ({len(final)} frames, {final.duration_s:.0f} s, {final.rate_hz:.0f} Hz)\n")
+    out.write(f"fit ({args.method}):\n{result_table(models)}\n")
+    _saved(path, models, out)
+    return 0
+
+
+def _saved(path: Path, models: Mapping[str, DofModel], out: TextIO) -> None:
     untrusted = [d for d, m in models.items() if not m.trusted]
     out.write(f"profile: {path}\n")
     if untrusted:
         out.write(f"warning: no trustworthy mapping for {', '.join(untrusted)}: those DoFs hold in flight; "
                   f"recalibrate to fix them\n")  # fmt: skip
-    return 0
 
 
-def _run_session(
-    source: SessionSource, schedule: Schedule, rec_path: Path, name: str, args: argparse.Namespace, out: TextIO
-) -> tuple[Recording, dict[str, DofModel]]:
-    from groundstation.calibration.fit import fit
-    from groundstation.calibration.schedule import MANEUVERS
-    from groundstation.calibration.schedule import Schedule as Sched
-    from groundstation.calibration.session import Progress, Session
+def _run_text(run: CalibrationRun, args: argparse.Namespace, out: TextIO) -> dict[str, DofModel]:
+    from groundstation.calibration.session import Progress
 
     def show(pr: Progress) -> None:
         if pr.maneuver is None:
@@ -198,25 +213,19 @@ def _run_session(
                   f"{pr.remaining_s:5.1f} s left  hands {hands}\n")  # fmt: skip
         out.flush()
 
-    meta: dict[str, object] = {"subject": name, "tool": "gs calibrate"}
-    session = Session(source, rec_path, meta, force=args.force, speed=args.speed, on_progress=show)
-    total = schedule.duration_s
-    out.write(f"calibration: {len(schedule.maneuvers)} maneuvers, {total:.0f} s; move as if you control the swarm\n")
-    try:
-        session.run(schedule)
-        models = fit(session.recording(), args.method)
-        for _ in range(args.repeat_untrusted):
-            bad = [d for d, m in models.items() if not m.trusted]
-            if not bad or not _agree(f"repeat the maneuvers of {', '.join(bad)}?", args):
-                break
-            again = tuple(m for m in schedule.order if MANEUVERS[m][0] in bad)
-            out.write(f"repeating {', '.join(again)}\n")
-            session.run(Sched(again, schedule.config, start_s=session.end_s))
-            models = fit(session.recording(), args.method)
-    except BaseException:
-        session.abort()
-        raise
-    return session.finish(), models
+    run.on_progress = show
+    schedule = run.schedule
+    out.write(f"calibration: {len(schedule.maneuvers)} maneuvers, {schedule.duration_s:.0f} s; "
+              "move as if you control the swarm\n")  # fmt: skip
+    models = run.record()
+    for _ in range(args.repeat_untrusted):
+        bad = run.untrusted()
+        if not bad or not _agree(f"repeat the maneuvers of {', '.join(bad)}?", args):
+            break
+        again = run.repeat_schedule(bad)
+        out.write(f"repeating {', '.join(again.order)}\n")
+        models = run.record(again)
+    return models
 
 
 def _agree(question: str, args: argparse.Namespace) -> bool:

@@ -93,6 +93,10 @@ class LiveSessionSource:
             thread.join(timeout=3.0)
 
 
+class SessionCancelled(Exception):
+    """The operator cancelled while a schedule was being shown."""
+
+
 @dataclass(frozen=True)
 class Progress:
     index: int  # maneuver number, 0-based, over the whole session
@@ -116,6 +120,12 @@ class Session:
         self.maneuvers: list[Maneuver] = []
         self.end_s = 0.0
         self.writer: RecordingWriter | None = None
+        self._cancel = threading.Event()
+        self._partial: Path | None = None  # set once aborted
+
+    def cancel(self) -> None:
+        """Make a running :meth:`run` stop at its next frame (raising :class:`SessionCancelled`)."""
+        self._cancel.set()
 
     def run(self, schedule: Schedule) -> None:
         """Show ``schedule`` (starting where the previous one ended) and record the frames."""
@@ -130,7 +140,9 @@ class Session:
             if self.speed > 0:
                 delay = (frame.t_s - schedule.start_s) / self.speed - (time.monotonic() - wall0)
                 if delay > 0:
-                    time.sleep(delay)
+                    self._cancel.wait(delay)
+            if self._cancel.is_set():
+                raise SessionCancelled("calibration cancelled")
             pos, _ = schedule.target(frame.t_s)
             shown = HandFrame(frame.t_s, frame.right, frame.left, tuple(float(v) for v in pos[0]))  # type: ignore[arg-type]
             self.frames.append(shown)
@@ -152,12 +164,14 @@ class Session:
     def finish(self) -> Recording:
         """Write the whole recording under its final name; remove the partial stream."""
         rec = self.recording()
-        if self.writer is not None:
-            partial = self.writer.abort()
+        partial = self.abort()
+        if partial is not None:
             write_recording(self.path, rec, force=self.force)
             partial.unlink(missing_ok=True)
         return rec
 
     def abort(self) -> Path | None:
-        """Stop; the partial stream stays on disk for recovery."""
-        return self.writer.abort() if self.writer is not None else None
+        """Stop; the partial stream stays on disk for recovery (calling it again changes nothing)."""
+        if self.writer is not None and self._partial is None:
+            self._partial = self.writer.abort()
+        return self._partial

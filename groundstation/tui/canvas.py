@@ -123,3 +123,42 @@ def render(scene: Scene, bounds: Bounds, width: int, height: int) -> list[Text]:
             k = j
         rows.append(t)
     return rows
+
+
+def traces(series: Sequence[tuple[np.ndarray, str, str]], width: int, height: int) -> list[Text]:
+    """Line traces over a shared index, one glyph (and colour) per series, later ones on top.
+
+    Each series is ``(values, glyph, style)``; values are resampled to ``width`` columns (the
+    mean of each column's samples) and scaled together between their joint minimum and maximum.
+    NaN samples leave their column empty.
+    """
+    grid = [[" "] * width for _ in range(height)]
+    style = [[""] * width for _ in range(height)]
+    cols: list[np.ndarray] = []
+    for values, _, _ in series:
+        v = np.asarray(values, dtype=float)
+        edges = np.linspace(0, len(v), width + 1).astype(int)
+        col = np.full(width, np.nan)
+        for c in range(width):
+            chunk = v[edges[c] : max(edges[c + 1], edges[c] + 1)] if len(v) else v
+            chunk = chunk[np.isfinite(chunk)]
+            if len(chunk):
+                col[c] = chunk.mean()
+        cols.append(col)
+    finite = np.concatenate([c[np.isfinite(c)] for c in cols]) if cols else np.zeros(0)
+    lo, hi = (float(finite.min()), float(finite.max())) if len(finite) else (0.0, 1.0)
+    if hi - lo < 1e-9:
+        lo, hi = lo - 0.5, hi + 0.5
+    for col, (_, glyph, st) in zip(cols, series, strict=True):
+        for c in range(width):
+            if np.isfinite(col[c]):
+                r = min(height - 1, int((hi - col[c]) / (hi - lo) * (height - 1) + 0.5))
+                grid[r][c] = glyph
+                style[r][c] = st
+    rows = []
+    for r in range(height):
+        t = Text()
+        for c in range(width):
+            t.append(grid[r][c], style=style[r][c] or None)
+        rows.append(t)
+    return rows
