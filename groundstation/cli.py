@@ -12,7 +12,7 @@ commands:
   calibrate  learn an operator's hand-to-swarm mapping (a profile) from an imitation session
   profile    list, show and evaluate operator profiles
   inputs     list the input sources (hand trackers, gamepad, replay, synthetic) and which can run
-  fly        fly the swarm (headless course flights with a report)
+  fly        fly the swarm in the flight screen (hands or keyboard), or --headless with a report
   sitl       run the bundled multi-vehicle MAVLink simulator
   status     connect, discover the fleet and print every vehicle's state
   replay     play back a session tlog (a summary, headless)

@@ -215,8 +215,10 @@ def collisions_drone(collisions: list[Any]) -> set[tuple[int, int]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = OneLineParser(prog="gs fly", description="Fly the swarm: headless course flights with a report.")
-    p.add_argument("--headless", action="store_true", help="no TUI (the only mode so far)")
+    p = OneLineParser(prog="gs fly", description=(
+        "Fly the swarm: in the flight screen with hands (through a profile) or the keyboard, or --headless "
+        "with a scripted pilot flying a course and a report."))  # fmt: skip
+    p.add_argument("--headless", action="store_true", help="no screen: the scripted pilot flies, a report is written")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--sitl", type=int, metavar="N", help="start the bundled SITL with N drones")
     src.add_argument("--connect", action="append", metavar="URL", help="fly real endpoints (repeatable)")
@@ -224,16 +226,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--autopilot", default="px4", help="with --sitl: px4, ardupilot or a comma list")
     p.add_argument("--sitl-speed", type=float, default=1.0, help="with --sitl: simulation speed factor")
     p.add_argument("--course", default="gates4", help="course name or YAML file (default gates4); '' for none")
-    p.add_argument("--pilot", choices=["auto"], default="auto", help="who issues the DoF commands")
-    p.add_argument("--duration", type=float, help="with no course: fly a pattern this long (s)")
-    p.add_argument("--timeout", type=float, default=240.0, help="give up the course after this long (s)")
-    p.add_argument("--report", type=Path, help="write the flight report (JSON) here")
+    p.add_argument("--profile", help="operator profile for hand input (see 'gs profile list')")
+    p.add_argument("--profiles-dir", help="profiles folder")
+    p.add_argument("--input", default=None, help="flight screen input: keyboard (default without --profile), "
+                   "synthetic[:PRESET] (default with one), replay:FILE, leap, camera")  # fmt: skip
+    p.add_argument("--pilot", choices=["auto"], default="auto", help="headless: who issues the DoF commands")
+    p.add_argument("--duration", type=float, help="headless, no course: fly a pattern this long (s)")
+    p.add_argument("--seconds", type=float, default=0.0, help="flight screen: quit by itself after this long")
+    p.add_argument("--timeout", type=float, default=240.0, help="headless: give up the course after this long (s)")
+    p.add_argument("--report", type=Path, help="headless: write the flight report (JSON) here")
     p.add_argument("--force", action="store_true", help="overwrite an existing report")
     p.add_argument("--no-tlog", action="store_true")
     p.add_argument("--sessions-dir", type=Path)
     args = p.parse_args(argv)
-    if not args.headless:
-        p.error("only --headless flights exist so far (the TUI comes with gs demo)")
     if args.sitl is not None and not 1 <= args.sitl <= 254:
         p.error(f"argument --sitl: expected 1..254 drones, got {args.sitl}")
     if args.connect and args.drones < 1:
@@ -242,6 +247,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.error(f"argument --report: {args.report} exists (use --force to overwrite)")
     from sitl.errors import ConfigError
 
+    if not args.headless:
+        if args.report is not None:
+            p.error("argument --report: reports come from --headless flights")
+        try:
+            return _screen(args, p)
+        except ConfigError as exc:
+            p.error(str(exc))
     try:
         report = asyncio.run(fly(args))
     except ConfigError as exc:
@@ -256,3 +268,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         write_json_atomic(args.report, report)
     sys.stdout.write(text + "\n")
     return 0
+
+
+def _screen(args: argparse.Namespace, p: OneLineParser) -> int:
+    """The flight screen: hands through the profile (or the keyboard), the operator in charge."""
+    from groundstation.calibration.mapping import ProfileMapper
+    from groundstation.calibration.profile import ProfileError, find_profile, load_profile, profiles_dir
+    from groundstation.course.course import load_course
+    from groundstation.tui.flyscreen import ScreenOptions, check_input, run
+
+    spec = args.input or ("synthetic" if args.profile else "keyboard")
+    problem = check_input(spec, args.profile is not None)
+    if problem is not None:
+        p.error(problem)
+    mapper = None
+    if args.profile is not None:
+        try:
+            mapper = ProfileMapper(load_profile(find_profile(args.profile, profiles_dir(args.profiles_dir))))
+        except ProfileError as e:
+            p.error(str(e))
+    course = load_course(args.course) if args.course else None
+    opts = ScreenOptions(drones=args.sitl or 0, autopilot=args.autopilot, sitl_speed=args.sitl_speed,
+                         connect=tuple(args.connect or ()), expect=args.drones, course=course, mapper=mapper,
+                         input=spec, seconds=args.seconds, tlog=not args.no_tlog, sessions_dir=args.sessions_dir,
+                         greeting=[f"input: {spec}; press t to arm and take off"])  # fmt: skip
+    try:
+        return asyncio.run(run(opts))
+    except (RuntimeError, TimeoutError) as exc:
+        sys.stderr.write(f"gs fly: error: {exc}\n")
+        return 1

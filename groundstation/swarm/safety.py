@@ -11,6 +11,7 @@ speed and the change of command (acceleration). Pure: arrays in, arrays and a re
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -239,7 +240,7 @@ def apply(
     n = pos.shape[0]
     out = np.array(cmd, dtype=float)
     if input_age_s > limits.deadman_s:
-        report.held = f"operator input {input_age_s:.2f} s old"
+        report.held = f"operator input {input_age_s:.2f} s old" if math.isfinite(input_age_s) else "no operator input"
     elif not leader_ok:
         report.held = "leader telemetry lost"
     if report.held:

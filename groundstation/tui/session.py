@@ -27,6 +27,10 @@ from groundstation.tui.keyboard import KEYS, KeyboardPilot
 from groundstation.tui.view import FlightView, VehicleRow
 
 
+def _percent(fraction: float | None) -> float | None:
+    return None if fraction is None else 100.0 * fraction
+
+
 def _pct(values: list[float], q: float) -> float:
     return float(np.percentile(values[-500:], q)) * 1000 if values else 0.0
 
@@ -189,7 +193,7 @@ class FlightSession:
             vel = s.vel_enu_mps or (0.0, 0.0, 0.0)
             rows.append(VehicleRow(sysid, "leader" if k == 0 else "follower", s.mode, s.armed,
                                    float(s.relative_alt_m if s.relative_alt_m is not None else pos[2]),
-                                   float(np.linalg.norm(vel)), s.battery_remaining, s.heartbeat_age_s,
+                                   float(np.linalg.norm(vel)), _percent(s.battery_remaining), s.heartbeat_age_s,
                                    s.packet_loss, float(rates.get(sysid, 0.0)), pos, vel, s.lost))  # fmt: skip
             if s.last_text and self._texts.get(sysid) != s.last_text:
                 self._texts[sysid] = s.last_text

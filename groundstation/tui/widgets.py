@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from rich.text import Text
 from textual.widgets import DataTable, RichLog, Static
@@ -110,10 +112,11 @@ class StatusBar(Static):
     DEFAULT_CSS = "StatusBar { height: 1; background: $boost; }"
 
     def show(self, view: FlightView) -> None:
+        tlog = Path(view.tlog).name if view.tlog else "-"  # the folder is in the alerts at start
         parts = [f"loop {view.loop_rate_hz:4.1f} Hz", f"jitter p99 {view.jitter_p99_ms:.2f} ms",
-                 f"latency p99 {view.latency_p99_ms:.2f} ms", f"tlog {view.tlog or '-'}",
-                 f"rec {view.recording or 'off'}"]  # fmt: skip
-        self.update("  ".join(parts))
+                 f"latency p99 {view.latency_p99_ms:.2f} ms", f"rec {view.recording or 'off'}",
+                 f"tlog {tlog}"]  # fmt: skip
+        self.update(Text("  ".join(parts), no_wrap=True, overflow="ellipsis"))
 
 
 class KillBanner(Static):

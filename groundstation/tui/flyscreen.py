@@ -1,0 +1,263 @@
+"""The flight screen on a real or simulated fleet: what ``gs fly`` (without ``--headless``) and
+``gs demo`` run.
+
+The session (fleet, control loop, hand source) lives on its own thread and asyncio loop; the
+screen reads its views and calls its actions through :class:`ThreadedSession`. The input is one
+of: ``keyboard`` (no hands), ``synthetic[:PRESET]`` (a scripted operator's hands flying the
+course, the demo's), ``replay:FILE`` (a recording's hands, looped), ``leap`` or ``camera``.
+With hands, the operator's profile maps them to DoF commands; any flying key takes over.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from groundstation.calibration.mapping import ProfileMapper
+    from groundstation.course.course import Course
+    from groundstation.flight.sitl_launch import SitlLaunch
+    from groundstation.hands.clutch import Clutch
+    from groundstation.hands.sources.base import HandSource
+    from groundstation.link.fleet import Fleet
+    from groundstation.tui.app import FlightApp
+    from groundstation.tui.session import FlightSession
+    from groundstation.tui.threaded import SessionThread
+
+INPUTS = "keyboard, synthetic[:PRESET], replay:FILE, leap, camera"
+REACH_M = 1.4  # how far (in swarm metres) the synthetic operator's hand goes from centre before re-gripping
+RETURN_MPS = 2.0  # how fast the released hand comes back to centre (in swarm metres per second)
+SETTLE_S = 0.6  # the hand rests at centre this long before gripping again (longer than the operator's lag)
+
+
+class RegripOperator:
+    """Turns the course pilot's velocity wishes into a hand displacement and clutch presses.
+
+    The example profile is position control, and a hand only reaches so far: the scripted
+    operator flies the course the way a person moves a mouse across a wide screen, gripping
+    (clutch engaged) and moving the hand toward where the course pilot wants the swarm, and at
+    the edge of its reach releasing, bringing the hand back and gripping again; each grip is a
+    bumpless engage.
+    """
+
+    def __init__(self, wish: Callable[[float], np.ndarray], clutch: Clutch) -> None:
+        self.wish = wish  # t -> desired DoF rate (m/s, view frame, spread in m/s)
+        self.clutch = clutch
+        self.hand = np.zeros(4)
+        self.returning = False
+        self._centred_at: float | None = None
+        self._t: float | None = None
+        self.regrips = 0
+
+    def intent(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        dt = 0.0 if self._t is None else min(max(t - self._t, 0.0), 0.1)
+        self._t = t
+        if self.returning:
+            dist = float(np.linalg.norm(self.hand))
+            step = RETURN_MPS * dt
+            self.hand = np.zeros(4) if dist <= step else self.hand * (1 - step / dist)
+            if dist <= step and self._centred_at is None:
+                self._centred_at = t
+            # Grip again only once the hand has visibly settled: the rendered hand lags the
+            # intent by the operator's reaction time, and gripping while it still moves would
+            # take that motion as a command.
+            if self._centred_at is not None and t - self._centred_at >= SETTLE_S:
+                self.returning = False
+                self._centred_at = None
+                self.clutch.key_held = True
+                self.regrips += 1
+            return self.hand.copy(), np.zeros(4)
+        rate = np.asarray(self.wish(t), dtype=float)
+        self.clutch.key_held = True
+        self.hand = self.hand + rate * dt
+        if np.abs(self.hand[:3]).max() > REACH_M or abs(self.hand[3]) > REACH_M / 2:
+            self.clutch.key_held = False
+            self.returning = True
+        return self.hand.copy(), rate
+
+
+@dataclass
+class ScreenOptions:
+    """What to fly and with what: one of ``drones`` (bundled SITL) or ``connect`` (real endpoints)."""
+
+    drones: int = 0  # bundled SITL with this many vehicles
+    autopilot: str = "px4"
+    sitl_speed: float = 1.0
+    connect: tuple[str, ...] = ()
+    expect: int = 0  # with connect: vehicles to wait for
+    course: Course | None = None
+    mapper: ProfileMapper | None = None
+    input: str = "keyboard"
+    auto_takeoff: bool = False
+    seconds: float = 0.0  # quit by itself after this long (0: never)
+    seed: int = 1
+    tlog: bool = True
+    sessions_dir: Path | None = None
+    greeting: list[str] = field(default_factory=list)
+
+
+def check_input(spec: str, has_profile: bool) -> str | None:
+    """A one-line problem with ``--input`` (before anything starts), or None."""
+    kind, _, arg = spec.partition(":")
+    if kind == "keyboard":
+        return None
+    if kind not in ("synthetic", "replay", "leap", "camera"):
+        return f"argument --input: {spec!r} is not an input (expected one of: {INPUTS})"
+    if not has_profile:
+        return f"argument --input {spec}: hands need an operator profile (--profile NAME)"
+    if kind == "synthetic":
+        from groundstation.hands.sources.synthetic import PRESETS
+
+        if (arg or "common") not in PRESETS:
+            return f"argument --input synthetic:{arg}: unknown subject (expected one of {', '.join(PRESETS)})"
+    if kind == "replay":
+        if not arg:
+            return "argument --input replay:FILE: expected a recording file after 'replay:'"
+        from groundstation.hands.recording import RecordingError, read_recording
+
+        try:
+            read_recording(arg)
+        except RecordingError as e:
+            return str(e)
+    if kind in ("leap", "camera"):
+        from groundstation.hands.sources.registry import SOURCES
+
+        avail = SOURCES[kind].availability()
+        if not avail.ok:
+            return f"argument --input {kind}: not available here: {avail.reason}"
+    return None
+
+
+def hand_input(spec: str, fleet: Fleet, course: Course | None, session_of: Callable[[], FlightSession | None],
+               seed: int = 1) -> tuple[HandSource | None, Clutch | None, RegripOperator | None]:  # fmt: skip
+    """The hand source and clutch for ``spec`` (already checked), on the fleet's clock."""
+    from groundstation.hands.clutch import Clutch
+
+    kind, _, arg = spec.partition(":")
+    if kind == "keyboard":
+        return None, None, None
+    if kind == "synthetic":
+        from groundstation.flight.pilots import CoursePilot
+        from groundstation.hands.sources.live_synthetic import SyntheticLiveSource
+        from groundstation.hands.sources.synthetic import preset
+
+        clutch = Clutch("key")
+        pilot = CoursePilot(course) if course is not None else None
+        gains = np.array([1.2, 1.2, 0.6, 0.6])  # how fast the operator moves the hand (swarm m/s) at full wish
+
+        def wish(t: float) -> np.ndarray:
+            session = session_of()
+            if session is None or not session.flying:
+                return np.zeros(4)
+            cmd = session.loop.commander
+            if pilot is None:  # no course: a slow circle
+                return np.array([np.cos(0.2 * t), np.sin(0.2 * t), 0.0, 0.0]) * 0.5
+            return pilot.command(cmd.target, cmd.spread, t).vector() * gains
+
+        operator = RegripOperator(wish, clutch)
+        source = SyntheticLiveSource(preset(arg or "common", rate_hz=60.0), operator.intent, seed=seed,
+                                     clock=fleet.now)  # fmt: skip
+        return source, clutch, operator
+    if kind == "replay":
+        from groundstation.hands.sources.replay import ReplaySource
+
+        return ReplaySource(arg, loop=True, clock=fleet.now), Clutch("always"), None
+    from groundstation.hands.sources.registry import SOURCES
+
+    live = SOURCES[kind](clock=fleet.now)
+    return live, Clutch("pinch"), None  # type: ignore[return-value]
+
+
+@dataclass
+class Built:
+    """The flight screen, its session (once built) and how to clean up after it."""
+
+    app: FlightApp
+    sessions: dict[str, FlightSession]
+    thread: SessionThread
+    launch: SitlLaunch | None
+
+    def cleanup(self) -> None:
+        self.thread.stop()
+        if self.launch is not None and self.launch.proc.poll() is None:
+            self.launch.stop()
+
+
+def build(opts: ScreenOptions) -> Built:
+    """Start the SITL (if asked) and make the screen; the fleet and session start with the screen."""
+    from groundstation.flight.fly import course_limits
+    from groundstation.flight.sitl_launch import SITL_ORIGIN, launch_sitl
+    from groundstation.link.fleet import Fleet, FleetConfig
+    from groundstation.tui.app import FlightApp
+    from groundstation.tui.session import FlightSession
+    from groundstation.tui.threaded import SessionThread, ThreadedSession
+
+    launch = None
+    if opts.drones:
+        launch = launch_sitl(opts.drones, opts.autopilot, opts.sitl_speed,
+                             opts.course.path if opts.course is not None else None)  # fmt: skip
+        cfg = FleetConfig(connections=(launch.connection,), swarm_origin=SITL_ORIGIN, tlog=opts.tlog,
+                          sessions_dir=opts.sessions_dir)  # fmt: skip
+        expect = opts.drones
+    else:
+        cfg = FleetConfig(connections=opts.connect, tlog=opts.tlog, sessions_dir=opts.sessions_dir)
+        expect = opts.expect
+    fleet = Fleet(cfg)
+    holder: dict[str, FlightSession] = {}
+    thread = SessionThread()
+
+    async def make_session() -> FlightSession:
+        """On the session's own loop: the fleet, the hands, the session."""
+        await fleet.start()
+        ids = await fleet.wait_for_vehicles(expect, 30)
+        source, clutch, _ = hand_input(opts.input, fleet, opts.course, lambda: holder.get("session"), opts.seed)
+        tlog = str(fleet.tlog.path) if fleet.tlog is not None else None
+        alt = opts.course.start_altitude_m if opts.course is not None else 4.0
+        session = FlightSession(fleet, ids, opts.course, opts.mapper if source is not None else None, source, clutch,
+                                takeoff_alt_m=alt, tlog=tlog)  # fmt: skip
+        session.loop.limits = course_limits(opts.course, fleet, ids)
+        holder["session"] = session
+        if source is not None:
+            await source.start()
+        for line in opts.greeting:
+            session.alert(line)
+        if tlog is not None:
+            session.alert(f"tlog: {tlog}")
+        if opts.auto_takeoff:
+            asyncio.get_running_loop().create_task(session.takeoff_all())
+        return session
+
+    async def close() -> None:
+        await fleet.close()
+
+    async def setup() -> ThreadedSession:
+        thread.start()
+        return ThreadedSession(await thread.call(make_session()), thread, close)
+
+    async def teardown() -> None:
+        if launch is not None:
+            launch.stop()
+
+    return Built(FlightApp(setup, fleet.now, teardown), holder, thread, launch)
+
+
+async def run(opts: ScreenOptions) -> int:
+    built = build(opts)
+    app = built.app
+    if opts.seconds > 0:
+
+        async def stop_later() -> None:
+            await asyncio.sleep(opts.seconds)
+            await app.shutdown()
+
+        asyncio.get_running_loop().create_task(stop_later())
+    try:
+        await app.run_async()
+    finally:
+        built.cleanup()
+    return 0
