@@ -15,7 +15,7 @@ commands:
   fly        fly the swarm in the flight screen (hands or keyboard), or --headless with a report
   sitl       run the bundled multi-vehicle MAVLink simulator
   status     connect, discover the fleet and print every vehicle's state
-  replay     play back a session tlog (a summary, headless)
+  replay     play back a session tlog in the flight screen (or a summary, --headless)
   bench      run benchmarks and print figures (gs bench sitl|link|control|calibration)
 
 Run 'gs <command> --help' for a command's options.

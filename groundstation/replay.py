@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 import sys
 from collections import Counter, defaultdict
@@ -86,13 +87,38 @@ def render(s: LogSummary) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = OneLineParser(prog="gs replay", description="Play back a session tlog (headless: a summary).")
+    p = OneLineParser(prog="gs replay", description=(
+        "Play back a session tlog in the flight screen (or, with --headless or without a terminal, "
+        "print a summary)."))  # fmt: skip
     p.add_argument("tlog", type=Path, help="a .tlog file written by gs (or MAVProxy, QGroundControl)")
+    p.add_argument("--headless", action="store_true", help="print a summary instead of the flight screen")
+    p.add_argument("--course", help="draw this course (name or YAML file) in the views")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (default 1)")
     args = p.parse_args(argv)
     if not args.tlog.is_file():
         p.error(f"{args.tlog}: no such file")
+    if not 0.125 <= args.speed <= 64:
+        p.error(f"argument --speed: expected 0.125..64, got {args.speed:g}")
+    if not args.headless and sys.stdout.isatty() and sys.stdin.isatty():
+        return _screen(args, p)
     summary = summarise(args.tlog)
     if summary.total == 0:
         p.error(f"{args.tlog}: no MAVLink messages found (not a tlog?)")
     sys.stdout.write(render(summary) + "\n")
+    return 0
+
+
+def _screen(args: argparse.Namespace, p: OneLineParser) -> int:
+    from groundstation.course.course import load_course
+    from groundstation.tui.replay_screen import ReplayApp, ReplaySession, Timeline, TlogError
+    from sitl.errors import ConfigError
+
+    try:
+        course = load_course(args.course) if args.course else None
+        timeline = Timeline(args.tlog)
+    except (ConfigError, TlogError) as e:
+        p.error(str(e))
+    session = ReplaySession(timeline, course)
+    session.speed = args.speed
+    ReplayApp(session).run()
     return 0
