@@ -117,6 +117,8 @@ def _float(v: Any, key: str, lo: float, hi: float) -> float:
 
 
 def _text(v: Any, key: str) -> str:
+    if isinstance(v, bool):
+        raise _Bad(f"{key}: expected a text, got {str(v).lower()} (quote yes/no/on/off in YAML)")
     if not isinstance(v, str) or not v.strip():
         raise _Bad(f"{key}: expected a non-empty text, got {v!r}")
     return v.strip()
