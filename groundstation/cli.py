@@ -13,6 +13,7 @@ commands:
   profile    list, show and evaluate operator profiles
   inputs     list the input sources (hand trackers, gamepad, replay, synthetic) and which can run
   fly        fly the swarm (headless course flights with a report)
+  study      experiment sessions: run a study's trials in order, store answers, report the statistics
   sitl       run the bundled multi-vehicle MAVLink simulator
   status     connect, discover the fleet and print every vehicle's state
   replay     play back a session tlog (a summary, headless)
@@ -57,6 +58,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         from groundstation.flight.fly import main as fly_main
 
         return fly_main(rest)
+    if command == "study":
+        from groundstation.study.cli import main as study_main
+
+        return study_main(rest)
     if command == "status":
         from groundstation.status import main as status_main
 
