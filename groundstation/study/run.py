@@ -104,7 +104,7 @@ def run_participant(study: Study, pid: str, fly_fn: FlyFunction | None = None, m
         cond = study.condition(trial.condition)
         d = folder.begin_trial(pid, trial, trial_meta(study, pid, trial, cond, profile))
         progress(f"{pid}: trial {trial.slot}/{len(order)} {trial.name}: {cond.label}"
-                 + (f" ({STAND_IN[cond.input]})" if STAND_IN[cond.input] else ""))  # fmt: skip
+                 + (f"; {STAND_IN[cond.input]}" if STAND_IN[cond.input] else ""))  # fmt: skip
         report = asyncio.run(fly_fn(fly_args(study, d)))
         tlogs = sorted(d.glob("*.tlog"))
         recording = d / "input.jsonl.gz"
