@@ -316,7 +316,7 @@ def write_report(root: Path, plots: bool = True) -> Written:
     folder = StudyFolder(root)
     study = folder.load_study()
     results = load_results(folder)
-    answers = {pid: a for pid in folder.participants() if (a := folder.answers(pid)) is not None}
+    answers = {pid: a for pid in folder.answered() if (a := folder.answers(pid)) is not None}
     s = summarise(results, study, answers)
     out = root / "report"
     csv_path = out / "trials.csv"

@@ -90,6 +90,11 @@ class StudyFolder:
     def report_path(self, pid: str, trial: Trial) -> Path:
         return self.trial_dir(pid, trial) / "report.json"
 
+    def answered(self) -> list[str]:
+        """Participants with stored answers (whether or not they have flown)."""
+        base = self.root / "participants"
+        return sorted(p.name for p in base.iterdir() if (p / "answers.json").is_file()) if base.is_dir() else []
+
     def answers_path(self, pid: str) -> Path:
         return self.participant_dir(pid) / "answers.json"
 

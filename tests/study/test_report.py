@@ -133,6 +133,17 @@ def test_without_matplotlib_the_rest_is_written(tiny: Path, monkeypatch: pytest.
     assert "Kruskal–Wallis p between H, R" in out.out
 
 
+def test_answers_count_even_without_finished_trials(tiny: Path):
+    folder = StudyFolder(tiny)
+    study = folder.load_study()
+    folder.save_answers(study, "P03", {**ANSWERS["P02"], "Q5": "the gates felt far apart"})
+    summary = json.loads(write_report(tiny, plots=False).summary.read_text())
+    assert summary["participants"] == 2  # P03 has no finished trial
+    assert summary["questionnaire"]["Q1"] == {"remote": 0, "hand": 3, "no preference": 0}
+    assert summary["free_text"]["Q5"] == [{"participant": "P01", "answer": "fun"},
+                                          {"participant": "P03", "answer": "the gates felt far apart"}]  # fmt: skip
+
+
 def test_report_of_a_folder_that_is_not_a_study(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
     assert study_main(["report", str(tmp_path)]) == 2
     assert "not a study folder" in capsys.readouterr().err

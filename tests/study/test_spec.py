@@ -88,3 +88,19 @@ def test_unreadable_and_invalid_yaml(tmp_path: Path):
     path = write_study(tmp_path, "format: gs-study\nparticipants: [P01\n")
     with pytest.raises(StudyError, match=r"study\.yaml: not valid YAML at line"):
         load_study(path)
+
+
+def test_the_readme_example_parses_and_orders_as_documented():
+    import re
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    section = readme[readme.index("## Experiment sessions") :]
+    block = re.search(r"```yaml\n(.*?)```", section, re.S)
+    assert block is not None
+    from groundstation.study.order import trial_order
+    from groundstation.study.spec import parse_study
+
+    s = parse_study(block.group(1), Path("/studies/study.yaml"))
+    assert s.output == Path("/studies/hand-vs-remote") and s.participants[2].profile == "alice"
+    assert " ".join(t.condition for t in trial_order(s, "P01")) == "H R H R R H R H R H"
+    assert " ".join(t.condition for t in trial_order(s, "P02")) == "R H R H H R H R H R"
