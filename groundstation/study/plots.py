@@ -13,8 +13,7 @@ Needs matplotlib (the ``plot`` extra); drawn with the Agg backend, no display.
 
 from __future__ import annotations
 
-import os
-import tempfile
+import io
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from groundstation.study.files import write_atomic
 from groundstation.study.report import Summary, TrialResult
 from groundstation.study.spec import Study
 
@@ -114,16 +114,12 @@ PANELS: tuple[tuple[str, Drawer], ...] = (
 
 
 def _save(fig: Any, path: Path) -> Path:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
+    buf = io.BytesIO()
     try:
-        fig.savefig(tmp, dpi=100)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        fig.savefig(buf, format="png", dpi=100)
     finally:
         plt.close(fig)
+    write_atomic(path, buf.getvalue())
     return path
 
 

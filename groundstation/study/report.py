@@ -18,16 +18,15 @@ import csv
 import io
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from groundstation.study.files import write_atomic, write_json
 from groundstation.study.order import Trial
 from groundstation.study.spec import Study
 from groundstation.study.stats import Learning, MeanSd, choice_counts, group_learning, kruskal_p, mean_sd
 from groundstation.study.store import StudyFolder, read_report
-from sitl.runner import write_json_atomic
 
 
 @dataclass(frozen=True)
@@ -164,7 +163,7 @@ def summarise(results: list[TrialResult], study: Study, answers: dict[str, dict[
         for pid in pids:
             first = [r.time_s for r in results if (r.participant, r.condition, r.run) == (pid, cid, 1)]
             last = [r.time_s for r in results if (r.participant, r.condition, r.run) == (pid, cid, runs)]
-            if first and last:
+            if first and last and runs > 1:  # one run: nothing to learn between
                 pairs.append((first[0], last[0]))
         learning[cid] = group_learning(pairs)
     counts: dict[str, dict[str, int]] = {}
@@ -280,18 +279,6 @@ def render(s: Summary, study: Study, stand_ins: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def stand_in_notes(results: list[TrialResult], study: Study) -> list[str]:
     """What flew each condition, when it was not the condition's own input."""
     notes = []
@@ -320,9 +307,9 @@ def write_report(root: Path, plots: bool = True) -> Written:
     s = summarise(results, study, answers)
     out = root / "report"
     csv_path = out / "trials.csv"
-    _write_text(csv_path, csv_text(results, study, root, s.gates))
+    write_atomic(csv_path, csv_text(results, study, root, s.gates))
     summary_path = out / "summary.json"
-    write_json_atomic(summary_path, summary_dict(s, study))
+    write_json(summary_path, summary_dict(s, study))
     text = render(s, study, stand_in_notes(results, study))
     written: list[Path] = []
     error = None

@@ -25,17 +25,15 @@ files moves them aside to ``NAME.aborted-K`` first, so nothing recorded is lost.
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import tempfile
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from groundstation.study.files import write_atomic, write_json
 from groundstation.study.order import Trial, trial_order
 from groundstation.study.spec import Study, StudyError
-from sitl.runner import write_json_atomic
 
 REPORT_FORMAT = ("gs-flight-report", 1)
 TRIAL_FORMAT = {"format": "gs-study-trial", "version": 1}
@@ -53,17 +51,7 @@ def utc_now() -> str:
 
 def write_json_exclusive(path: Path, data: dict[str, Any]) -> None:
     """Write whole-or-nothing and never over an existing file (temporary file, fsync, hard link)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(data, fh, indent=2)
-            fh.write("\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.link(tmp, path)  # atomic, and raises FileExistsError rather than replacing
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+    write_json(path, data, exclusive=True)
 
 
 def read_report(path: Path) -> dict[str, Any] | None:
@@ -104,15 +92,7 @@ class StudyFolder:
 
     def record_study_file(self, study: Study) -> None:
         """Keep the study file beside its data (atomically), so the folder reads on its own."""
-        self.root.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".study.yaml.", dir=self.root)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(study.path.read_text(encoding="utf-8"))
-            os.replace(tmp, self.root / "study.yaml")
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_atomic(self.root / "study.yaml", study.path.read_bytes())
 
     def load_study(self) -> Study:
         from groundstation.study.spec import load_study
@@ -138,7 +118,7 @@ class StudyFolder:
         planned = trial_order(study, pid)
         path = self.participant_dir(pid) / "order.json"
         if not path.exists():
-            write_json_atomic(path, {**ORDER_FORMAT, "participant": pid, "rule": study.order.rule,
+            write_json(path, {**ORDER_FORMAT, "participant": pid, "rule": study.order.rule,
                                      "seed": study.order.seed, "created": utc_now(),
                                      "trials": [{"slot": t.slot, "condition": t.condition, "run": t.run}
                                                 for t in planned]})  # fmt: skip
@@ -169,7 +149,7 @@ class StudyFolder:
                 k += 1
             shutil.move(str(d), str(d.with_name(f"{d.name}.aborted-{k}")))
         d.mkdir(parents=True, exist_ok=True)
-        write_json_atomic(d / "trial.json", {**TRIAL_FORMAT, **meta, "started": utc_now(), "finished": None})
+        write_json(d / "trial.json", {**TRIAL_FORMAT, **meta, "started": utc_now(), "finished": None})
         return d
 
     def finish_trial(self, pid: str, trial: Trial, report: dict[str, Any], extra: dict[str, Any]) -> Path:
@@ -178,7 +158,7 @@ class StudyFolder:
             raise StudyError(f"trial {trial.name} of {pid}: the flight gave no gs-flight-report v1")
         d = self.trial_dir(pid, trial)
         meta = json.loads((d / "trial.json").read_text(encoding="utf-8"))
-        write_json_atomic(d / "trial.json", {**meta, **extra, "finished": utc_now()})
+        write_json(d / "trial.json", {**meta, **extra, "finished": utc_now()})
         path = self.report_path(pid, trial)
         try:
             write_json_exclusive(path, report)
@@ -214,7 +194,7 @@ class StudyFolder:
         path = self.answers_path(pid)
         if path.exists() and not force:
             raise StudyError(f"{path}: {pid} has answered already (use --force to replace)")
-        write_json_atomic(path, {**ANSWERS_FORMAT, "participant": pid, "answered": utc_now(),
+        write_json(path, {**ANSWERS_FORMAT, "participant": pid, "answered": utc_now(),
                                  "answers": {q: answers[q] for q in by_id}})  # fmt: skip
         return path
 

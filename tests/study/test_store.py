@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +66,7 @@ def test_a_finished_trial_is_never_overwritten(tmp_path: Path):
     folder.begin_trial("P01", t, {})
     path = folder.finish_trial("P01", t, flight_report([1.0, 2.0, 3.0, 4.0]), {"tlog": None})
     before = path.read_bytes()
+    assert stat.S_IMODE(path.stat().st_mode) == 0o644  # readable by the analysis tools, like the CSV
     with pytest.raises(TrialFinishedError, match="not overwritten"):
         folder.finish_trial("P01", t, flight_report([9.0, 9.5, 9.7, 9.9]), {})
     with pytest.raises(TrialFinishedError, match="is finished"):
