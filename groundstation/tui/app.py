@@ -72,7 +72,8 @@ class FlightApp(App[None]):
     #plots { height: 1fr; }
     #top { width: 2fr; }
     #side { width: 1fr; }
-    #bottom { height: 8; }
+    #bottom { height: 7; }
+    #detail { height: 1; text-wrap: nowrap; text-overflow: ellipsis; }
     """
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("t", "takeoff", "take off"),

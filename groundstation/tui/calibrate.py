@@ -119,7 +119,7 @@ class Instruction(Static):
         elif state.phase == "fitting":
             text = "fitting your mapping..."
         elif state.phase == "results":
-            text = "done: [s] save   [r] repeat the selected DoF   [u] repeat untrusted   [esc] cancel"
+            text = "done: [s] save  [r] repeat selected DoF  [u] repeat untrusted  [esc] cancel"
         elif state.phase == "saved":
             text = "profile saved"
         else:

@@ -16,6 +16,7 @@ import numpy as np
 from rich.text import Text
 
 ARROWS = "→↗↑↖←↙↓↘"  # by heading, counter-clockwise from east in 45 degree steps
+CELL_RATIO = 2.0  # a terminal cell's height over its width, nominally
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,19 @@ class Bounds:
             c = (v0 + v1) / 2
             v0, v1 = c - min_span / 2, c + min_span / 2
         return cls(u0, u1, v0, v1)
+
+    def true_aspect(self, width: int, height: int, cell_ratio: float = CELL_RATIO) -> Bounds:
+        """Widen the narrower axis so a metre spans the same distance across and down the screen
+        (a terminal cell is ``cell_ratio`` times as tall as it is wide): circles stay round."""
+        per_col = (self.u_max - self.u_min) / width
+        per_row = (self.v_max - self.v_min) / height
+        if per_row > per_col * cell_ratio:  # too tall: widen u
+            half = per_row / cell_ratio * width / 2
+            c = (self.u_min + self.u_max) / 2
+            return Bounds(c - half, c + half, self.v_min, self.v_max)
+        half = per_col * cell_ratio * height / 2
+        c = (self.v_min + self.v_max) / 2
+        return Bounds(self.u_min, self.u_max, c - half, c + half)
 
     def cell(self, u: float, v: float, width: int, height: int) -> tuple[int, int] | None:
         """(column, row) of a point, row 0 at the top; None outside."""

@@ -35,7 +35,7 @@ class SwarmPlot(Static):
             circles = [(e, n, r) for e, n, _, r in view.spheres]
         pts = [uv, np.array([p for seg in segs for p in seg]).reshape(-1, 2)]
         allpts = np.vstack([p for p in pts if len(p)]) if any(len(p) for p in pts) else np.zeros((1, 2))
-        bounds = Bounds.around(allpts[:, 0], allpts[:, 1])
+        bounds = Bounds.around(allpts[:, 0], allpts[:, 1]).true_aspect(w, h)
         leader = next((i for i, v in enumerate(view.vehicles) if v.role == "leader"), 0)
         scene = Scene(uv, vv, leader, [v.lost for v in view.vehicles], segs, circles)
         lines = render(scene, bounds, w, h)
@@ -75,7 +75,9 @@ class VehicleTable(DataTable[str]):
 class DofPanel(Static):
     """Four bars: the commanded DoFs, their mode (P position / V velocity) and the input state."""
 
-    DEFAULT_CSS = "DofPanel { border: round $accent; width: 1fr; height: 8; }"
+    DEFAULT_CSS = (
+        "DofPanel { border: round $accent; width: 1fr; height: 7; text-wrap: nowrap; text-overflow: ellipsis; }"
+    )
     NAMES = ("x right", "y fwd", "z up", "spread")
 
     def show(self, view: FlightView) -> None:
@@ -93,15 +95,15 @@ class DofPanel(Static):
             out.append(f" {value:+.2f}")
             if k < 3:
                 out.append("\n")
-        conf = "" if view.confidence is None else f" conf {view.confidence:.2f}"
-        clutch = f"  clutch {view.clutch}" if view.clutch else ""
+        conf = "" if view.confidence is None else f" conf {view.confidence:.2f}"  # fits 80 columns with the rest
+        clutch = f" clutch {'on' if view.clutch == 'engaged' else 'off'}" if view.clutch else ""
         held = "  HOLD" if view.held else ""
         out.append(f"\n{view.source}: {view.tracking or '-'}{conf}{clutch}{held}")
         self.update(out)
 
 
 class AlertLog(RichLog):
-    DEFAULT_CSS = "AlertLog { border: round $warning; width: 1fr; height: 8; }"
+    DEFAULT_CSS = "AlertLog { border: round $warning; width: 1fr; height: 7; }"
 
     def show(self, view: FlightView) -> None:
         for a in view.alerts:
@@ -109,14 +111,14 @@ class AlertLog(RichLog):
 
 
 class StatusBar(Static):
-    DEFAULT_CSS = "StatusBar { height: 1; background: $boost; }"
+    DEFAULT_CSS = "StatusBar { height: 1; background: $boost; text-wrap: nowrap; text-overflow: ellipsis; }"
 
     def show(self, view: FlightView) -> None:
         tlog = Path(view.tlog).name if view.tlog else "-"  # the folder is in the alerts at start
         parts = [f"loop {view.loop_rate_hz:4.1f} Hz", f"jitter p99 {view.jitter_p99_ms:.2f} ms",
                  f"latency p99 {view.latency_p99_ms:.2f} ms", f"rec {view.recording or 'off'}",
                  f"tlog {tlog}"]  # fmt: skip
-        self.update(Text("  ".join(parts), no_wrap=True, overflow="ellipsis"))
+        self.update("  ".join(parts))
 
 
 class KillBanner(Static):
