@@ -53,7 +53,7 @@ def test_view_windows_hold_every_position_the_schedule_shows():
 
 
 def _leader_row(app: CalibrationApp, name: str) -> int:
-    lines = str(app.query_one(f"#{name}").content).splitlines()
+    lines = str(app.screen.query_one(f"#{name}").content).splitlines()
     return next(k for k, line in enumerate(lines) if "@" in line)
 
 
@@ -69,21 +69,21 @@ async def test_screen_shows_the_maneuver_then_results_and_saves_the_profile(tmp_
         hold = up.start_s + run.schedule.config.rest_s + run.schedule.config.move_s + 0.3
         await _until(pilot, lambda: run.state().t_s > hold)
         await pilot.pause(0.15)
-        instruction = str(app.query_one("#instruction").content)
+        instruction = str(app.screen.query_one("#instruction").content)
         assert "3/8" in instruction and "UP" in instruction
         assert _leader_row(app, "front") <= rest_row - 2
-        bar = str(app.query_one("#bar").content)
+        bar = str(app.screen.query_one("#bar").content)
         assert "✓right" in bar and "✓left" in bar and "[up]" in bar and " contract" in bar
-        assert "right ●" in str(app.query_one("#hands").content)
+        assert "right ●" in str(app.screen.query_one("#hands").content)
         assert not (tmp_path / "profiles" / "alice.yaml").exists()
         await _until(pilot, lambda: run.state().phase == "results")
         await pilot.pause(0.3)
-        table = app.query_one("#table")
-        assert table.row_count == 4 and app.query_one("#results").display
-        assert "target shown" in str(app.query_one("#trace").border_title)
+        table = app.screen.query_one("#table")
+        assert table.row_count == 4 and app.screen.query_one("#results").display
+        assert "target shown" in str(app.screen.query_one("#trace").border_title)
         await pilot.press("down")  # the plot follows the selected DoF
         await pilot.pause(0.1)
-        assert str(app.query_one("#trace").border_title).startswith("y forward")
+        assert str(app.screen.query_one("#trace").border_title).startswith("y forward")
         await pilot.press("s")
         await pilot.pause(0.2)
     assert app.return_value == 0
@@ -143,6 +143,6 @@ async def test_every_part_fits_at_both_terminal_sizes(tmp_path, size):
         await _until(pilot, lambda: run.state().phase == "results")
         await pilot.pause(0.3)
         for name in ("instruction", "table", "trace", "bar", "hands"):
-            region = app.query_one(f"#{name}").region
+            region = app.screen.query_one(f"#{name}").region
             assert region.height > 0 and region.right <= size[0] and region.bottom <= size[1], name
         await asyncio.sleep(0)

@@ -22,6 +22,7 @@ from rich.text import Text
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
+from textual.screen import Screen
 from textual.widgets import DataTable, Footer, Static
 
 from groundstation.calibration.model import DofModel
@@ -198,13 +199,12 @@ class TracePlot(Static):
         self.update(out)
 
 
-class CalibrationApp(App[int]):
-    """Exit value: 0 saved, 1 cancelled or failed."""
+class CalibrationScreen(Screen[int]):
+    """Dismissed with 0 once saved, 1 when cancelled or failed."""
 
-    TITLE = "gs calibrate"
-    CSS = """
-    #recording { height: 1fr; }
-    #results { height: 1fr; display: none; }
+    DEFAULT_CSS = """
+    CalibrationScreen #recording { height: 1fr; }
+    CalibrationScreen #results { height: 1fr; display: none; }
     """
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("s", "save", "save"),
@@ -290,7 +290,7 @@ class CalibrationApp(App[int]):
             self.query_one("#table", ResultTable).focus()
             self._show_trace()
         if state.phase in ("cancelled", "failed") and not self._busy:
-            self.exit(1)
+            self.dismiss(1)
 
     def _selected(self) -> str:
         table = self.query_one("#table", ResultTable)
@@ -325,9 +325,9 @@ class CalibrationApp(App[int]):
         try:
             self.saved = self.run_.save()
         except (OSError, ValueError, RuntimeError) as e:
-            self.notify(f"not saved: {e}", severity="error")
+            self.app.notify(f"not saved: {e}", severity="error")
             return
-        self.exit(0)
+        self.dismiss(0)
 
     def _repeat(self, dofs: list[str]) -> None:
         if not self._can_act() or not dofs:
@@ -342,7 +342,7 @@ class CalibrationApp(App[int]):
     def action_repeat_untrusted(self) -> None:
         bad = self.run_.untrusted()
         if not bad:
-            self.notify("every DoF has a trustworthy mapping")
+            self.app.notify("every DoF has a trustworthy mapping")
             return
         self._repeat(bad)
 
@@ -351,9 +351,26 @@ class CalibrationApp(App[int]):
             if yes:
                 self.run_.cancel()
                 if not self._busy:
-                    self.exit(1)
+                    self.dismiss(1)
 
-        self.push_screen(Confirm("Cancel this calibration? Nothing is saved but the partial recording."), answered)
+        self.app.push_screen(Confirm("Cancel this calibration? Nothing is saved but the partial recording."), answered)
+
+
+class CalibrationApp(App[int]):
+    """``gs calibrate``'s screen on its own. Exit value: 0 saved, 1 cancelled or failed."""
+
+    TITLE = "gs calibrate"
+
+    def __init__(self, run: Run, source: str = "", start: bool = True) -> None:
+        super().__init__()
+        self.calibration = CalibrationScreen(run, source, start)
+
+    @property
+    def saved(self) -> object:
+        return self.calibration.saved
+
+    def on_mount(self) -> None:
+        self.push_screen(self.calibration, self.exit)
 
 
 def run_screen(run: Run, source: str) -> int:
