@@ -46,6 +46,12 @@ async def _run(config: FleetConfig, seconds: float) -> int:
         sys.stdout.write(table(snaps) + "\n")
         for alert in fleet.alerts:
             sys.stdout.write(f"alert: vehicle {alert.sysid}: {alert.text}\n")
+        c = fleet.link_counters()
+        sys.stdout.write(
+            f"link: {c['rx_messages']} messages in, {c['rx_dropped']} refused ({c['rx_bad']} bad frames, "
+            f"{c['rx_unknown']} unknown ids, {c['rx_bad_signature']} bad signatures of which {c['rx_replayed']} "
+            f"replayed, {c['rx_unsigned']} unsigned)\n"
+        )
         if fleet.tlog is not None:
             sys.stdout.write(f"tlog: {fleet.tlog.path}\n")
     return 0

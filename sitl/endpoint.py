@@ -144,8 +144,12 @@ class Fleet:
     # ---- inbound --------------------------------------------------------------------------
     def receive(self, link: UdpLink, i: int) -> None:
         link.now_s = self.sim.t_s
+        self.dispatch(link, i, link.receive())
+
+    def dispatch(self, link: UdpLink, i: int, messages: list[tuple[mavlink.MAVLink_message, Address]]) -> None:
+        """Hand each message to its handler; a handler that fails is counted, never fatal."""
         vehicle = self.sim.vehicles[i]
-        for msg, addr in link.receive():
+        for msg, addr in messages:
             target = getattr(msg, "target_system", None)
             if target is not None and target not in (0, vehicle.sysid):
                 link.counters.rx_foreign += 1

@@ -9,6 +9,8 @@ Garbage and truncated datagrams are counted and dropped.
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import logging
 import socket
 import time
@@ -34,17 +36,71 @@ def _refuse_unsigned(mav: mavlink.MAVLink, msg_id: int) -> bool:
     return False
 
 
+NEW_STREAM_WINDOW = 6_000_000  # 60 s in signing ticks: how far behind a first-seen stream may be
+
+
+class Parser(mavlink.MAVLink):
+    """pymavlink's parser with the signature checked before its timestamp is believed.
+
+    pymavlink stores a stream's timestamp before it compares the signature, so one forged packet
+    carrying a far-future timestamp makes every later genuine packet of that stream look
+    replayed. Here the hash comes first and only a good packet moves the stream's timestamp.
+    Replays (a timestamp not newer than the stream's last) are counted in ``replayed``.
+    """
+
+    def __init__(self, sysid: int, compid: int) -> None:
+        super().__init__(None, srcSystem=sysid, srcComponent=compid)
+        self.robust_parsing = True
+        self.replayed = 0
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        key = self.signing.secret_key
+        assert key is not None
+        if not hmac.compare_digest(hashlib.sha256(key + bytes(msgbuf[:-6])).digest()[:6], bytes(msgbuf[-6:])):
+            return False
+        stamp = int.from_bytes(msgbuf[-12:-6], "little")
+        stream = (msgbuf[-13], srcSystem, srcComponent)
+        last = self.signing.stream_timestamps.get(stream)
+        stale = stamp <= last if last is not None else stamp + NEW_STREAM_WINDOW < self.signing.timestamp
+        if stale:
+            self.replayed += 1
+            return False
+        self.signing.stream_timestamps[stream] = stamp
+        self.signing.timestamp = max(self.signing.timestamp, stamp)
+        return True
+
+    def discard_partial(self) -> bool:
+        """Drop a frame left incomplete at the end of a datagram; True if there was one.
+
+        Over UDP a frame never continues in the next datagram: kept, the stub would swallow
+        the start of the next (good) datagram.
+        """
+        if self.buf_len() == 0:
+            return False
+        self.buf = bytearray()
+        self.buf_index = 0
+        self.expected_length = mavlink.HEADER_LEN_V1 + 2
+        return True
+
+
 @dataclass
 class LinkCounters:
     rx_datagrams: int = 0
     rx_messages: int = 0
-    rx_bad: int = 0
+    rx_bad: int = 0  # not a MAVLink frame: bad prefix, length, CRC or flags, or truncated
+    rx_unknown: int = 0  # a well-framed message id this dialect does not know (its CRC cannot be checked)
     rx_foreign: int = 0  # addressed to another system
     rx_bad_signature: int = 0  # signed with another key, or replayed (old timestamp)
+    rx_replayed: int = 0  # of rx_bad_signature: a good signature with a timestamp already seen
     rx_unsigned: int = 0  # unsigned while signing is required
     tx_messages: int = 0
     tx_datagrams: int = 0
     tx_errors: int = 0
+
+    @property
+    def rx_dropped(self) -> int:
+        """Every packet refused: bad frames, unknown ids, bad signatures and unsigned."""
+        return self.rx_bad + self.rx_unknown + self.rx_bad_signature + self.rx_unsigned
 
 
 @dataclass
@@ -75,29 +131,31 @@ class UdpLink:
         self.peers: dict[Address, float] = {}
         self._out: list[bytes] = []
         self._out_bytes = 0
-        self._parsers: dict[Address, mavlink.MAVLink] = {}
+        self._parsers: dict[Address, Parser] = {}
+        # One signing state for every sender: replay protection is per (link id, system,
+        # component) stream, so a packet captured from the GCS is old from any address.
+        self._signing = mavlink.MAVLinkSigning()
+        if self.signing_key is not None:
+            self._signing.secret_key = self.signing_key
+            self._signing.timestamp = signing_timestamp()
+            self._signing.allow_unsigned_callback = _refuse_unsigned
         self.now_s = 0.0  # simulation time of the frame being sent, set by the owner
 
     def fileno(self) -> int:
         return self.sock.fileno()
 
-    def _parser(self, addr: Address) -> mavlink.MAVLink:
+    def _parser(self, addr: Address) -> Parser:
         parser = self._parsers.get(addr)
         if parser is None:
             if len(self._parsers) > 64:  # bound memory under address spoofing
                 self._parsers.clear()
-            parser = mavlink.MAVLink(None, srcSystem=self.sysid, srcComponent=1)
-            parser.robust_parsing = True
-            if self.signing_key is not None:
-                parser.signing.secret_key = self.signing_key
-                parser.signing.timestamp = signing_timestamp()
-                parser.signing.allow_unsigned_callback = _refuse_unsigned
+            parser = Parser(self.sysid, 1)
+            parser.signing = self._signing
             self._parsers[addr] = parser
         return parser
 
     def receive(self) -> list[tuple[mavlink.MAVLink_message, Address]]:
         """Drain the socket; returns the well-formed messages with their sender address."""
-        now_s = self.now_s
         out: list[tuple[mavlink.MAVLink_message, Address]] = []
         while True:
             try:
@@ -107,29 +165,44 @@ class UdpLink:
             except OSError:
                 # ICMP port unreachable from an earlier send; nothing to read.
                 continue
-            self.counters.rx_datagrams += 1
-            parser = self._parser(addr)
-            bad_sig, rejected = parser.signing.badsig_count, parser.signing.reject_count
-            try:
-                msgs = parser.parse_buffer(data) or []
-            except Exception:  # pymavlink raises on some malformed input even when robust
-                self.counters.rx_bad += 1
-                self._parsers.pop(addr, None)
-                continue
-            if self.signing_key is not None:
-                bad = parser.signing.badsig_count - bad_sig
-                self.counters.rx_bad_signature += bad
-                self.counters.rx_unsigned += parser.signing.reject_count - rejected - bad
-            good = False
-            for msg in msgs:
-                if msg.get_type() == "BAD_DATA":
+            out.extend(self.accept(data, addr))
+        return out
+
+    def accept(self, data: bytes, addr: Address) -> list[tuple[mavlink.MAVLink_message, Address]]:
+        """Parse one datagram from ``addr``: its well-formed messages; everything else is counted."""
+        self.counters.rx_datagrams += 1
+        parser = self._parser(addr)
+        signing = parser.signing
+        bad_sig, rejected, replayed = signing.badsig_count, signing.reject_count, parser.replayed
+        try:
+            msgs = parser.parse_buffer(data) or []
+        except Exception:  # pymavlink raises on some malformed input even when robust
+            self.counters.rx_bad += 1
+            self._parsers.pop(addr, None)
+            return []
+        if parser.discard_partial():
+            self.counters.rx_bad += 1
+        refused = signing.reject_count - rejected  # each one also came back as BAD_DATA
+        if refused:
+            bad = signing.badsig_count - bad_sig
+            self.counters.rx_bad_signature += bad
+            self.counters.rx_replayed += parser.replayed - replayed
+            self.counters.rx_unsigned += refused - bad
+        out: list[tuple[mavlink.MAVLink_message, Address]] = []
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                if refused:
+                    refused -= 1
+                else:
                     self.counters.rx_bad += 1
-                    continue
-                good = True
-                self.counters.rx_messages += 1
-                out.append((msg, addr))
-            if good:
-                self.peers[addr] = now_s
+                continue
+            if isinstance(msg, mavlink.MAVLink_unknown):
+                self.counters.rx_unknown += 1  # neither its CRC nor its signature was checked
+                continue
+            self.counters.rx_messages += 1
+            out.append((msg, addr))
+        if out:
+            self.peers[addr] = self.now_s
         return out
 
     def _pack(self, msg: mavlink.MAVLink_message) -> bytes:

@@ -9,9 +9,8 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
-from groundstation.link.mav import Message, new_mav
+from groundstation.link.mav import Message, Parser, mavlink, new_mav, new_signing
 from groundstation.link.tlog import TlogWriter
 from groundstation.link.transport import Address, Transport, open_transport
 
@@ -24,9 +23,17 @@ MAX_PARSERS = 1024
 class ConnectionCounters:
     rx_bytes: int = 0
     rx_messages: int = 0
-    rx_bad: int = 0
-    rx_bad_signature: int = 0
+    rx_bad: int = 0  # not a MAVLink frame: bad prefix, length, CRC or flags, or truncated
+    rx_unknown: int = 0  # a well-framed message id the dialect does not know (CRC unchecked): dropped
+    rx_bad_signature: int = 0  # signed with another key, or replayed (old timestamp)
+    rx_replayed: int = 0  # of rx_bad_signature: a good signature with a timestamp already seen
+    rx_unsigned: int = 0  # unsigned while this station has a signing key
     tx_messages: int = 0
+
+    @property
+    def rx_dropped(self) -> int:
+        """Every packet refused: bad frames, unknown ids, bad signatures and unsigned."""
+        return self.rx_bad + self.rx_unknown + self.rx_bad_signature + self.rx_unsigned
 
 
 class Connection:
@@ -46,48 +53,69 @@ class Connection:
         self.mav = new_mav(sysid, compid, signing_key)
         self.tlog = tlog
         self.counters = ConnectionCounters()
-        self._parsers: dict[Address, Any] = {}
+        self._parsers: dict[Address, Parser] = {}
+        # One signing state for every sender: replay protection is per (link id, system,
+        # component) stream, so a packet captured from a vehicle is old from any address.
+        self._signing = new_signing(signing_key)
+        self._datagrams = self.transport.datagrams
         self.on_message: Callable[[Connection, Address, Message], None] | None = None
 
     def fileno(self) -> int:
         return self.transport.fileno()
 
-    def _parser(self, addr: Address) -> Any:
+    def _parser(self, addr: Address) -> Parser:
         parser = self._parsers.get(addr)
         if parser is None:
             if len(self._parsers) >= MAX_PARSERS:
                 self._parsers.clear()
-            parser = new_mav(self.sysid, self.compid, self.signing_key)
+            parser = new_mav(self.sysid, self.compid, self.signing_key, signing=self._signing)
             self._parsers[addr] = parser
         return parser
 
     def poll(self) -> int:
         """Read and dispatch everything waiting; returns the number of messages."""
+        return sum(self.feed(data, addr) for data, addr in self.transport.read())
+
+    def feed(self, data: bytes, addr: Address) -> int:
+        """Parse and dispatch bytes from ``addr``; returns the number of messages, counts the rest."""
+        self.counters.rx_bytes += len(data)
+        parser = self._parser(addr)
+        signing = parser.signing
+        bad_sig, rejected, replayed = signing.badsig_count, signing.reject_count, parser.replayed
+        try:
+            msgs = parser.parse_buffer(data) or []
+        except Exception:  # pymavlink raises on some malformed input even when robust
+            self.counters.rx_bad += 1
+            self._parsers.pop(addr, None)
+            return 0
+        if self._datagrams and parser.discard_partial():
+            self.counters.rx_bad += 1
+        refused = signing.reject_count - rejected  # each one also came back as BAD_DATA
+        if refused:
+            bad = signing.badsig_count - bad_sig
+            self.counters.rx_bad_signature += bad
+            self.counters.rx_replayed += parser.replayed - replayed
+            self.counters.rx_unsigned += refused - bad
         count = 0
-        for data, addr in self.transport.read():
-            self.counters.rx_bytes += len(data)
-            parser = self._parser(addr)
-            bad_sig = parser.signing.badsig_count
-            try:
-                msgs = parser.parse_buffer(data) or []
-            except Exception:  # pymavlink raises on some malformed input even when robust
-                self.counters.rx_bad += 1
-                self._parsers.pop(addr, None)
-                continue
-            self.counters.rx_bad_signature += parser.signing.badsig_count - bad_sig
-            for msg in msgs:
-                if msg.get_type() == "BAD_DATA":
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
+                if refused:
+                    refused -= 1
+                else:
                     self.counters.rx_bad += 1
-                    continue
-                self.counters.rx_messages += 1
-                count += 1
-                if self.tlog is not None:
-                    self.tlog.write(bytes(msg.get_msgbuf()))
-                if self.on_message is not None:
-                    try:
-                        self.on_message(self, addr, msg)
-                    except Exception:
-                        log.exception("%s: handling %s failed", self.url, msg.get_type())
+                continue
+            if isinstance(msg, mavlink.MAVLink_unknown):
+                self.counters.rx_unknown += 1  # neither its CRC nor its signature was checked
+                continue
+            self.counters.rx_messages += 1
+            count += 1
+            if self.tlog is not None:
+                self.tlog.write(bytes(msg.get_msgbuf()))
+            if self.on_message is not None:
+                try:
+                    self.on_message(self, addr, msg)
+                except Exception:
+                    log.exception("%s: handling %s failed", self.url, msg.get_type())
         return count
 
     def send(self, msg: Message, addr: Address = None) -> None:

@@ -15,7 +15,7 @@ import logging
 import math
 import time
 from collections.abc import Awaitable, Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -383,6 +383,15 @@ class Fleet:
                 pos[k] = s.frame.ned_to_enu(s.local_ned)
                 vel[k] = s.frame.vec_ned_to_enu(s.local_vel)
         return pos, vel, lost
+
+    def link_counters(self) -> dict[str, int]:
+        """Every connection's packet counters summed, with ``rx_dropped`` (all refused packets)."""
+        total: dict[str, int] = {}
+        for conn in self.connections:
+            c = conn.counters
+            for key, value in [*asdict(c).items(), ("rx_dropped", c.rx_dropped)]:
+                total[key] = total.get(key, 0) + value
+        return total
 
     def reader_fds(self) -> list[int]:
         """The descriptors the fleet reads from (for a caller that waits on them itself)."""

@@ -23,6 +23,7 @@ class LinkError(Exception):
 
 class Transport(Protocol):
     url: str
+    datagrams: bool  # True: every read is whole datagrams (a frame never continues in the next)
 
     def fileno(self) -> int: ...
 
@@ -49,6 +50,8 @@ class _UdpCounters:
 
 class UdpTransport:
     """A UDP socket; listening (``udpin``) or sending to a fixed address (``udpout``)."""
+
+    datagrams = True
 
     def __init__(self, url: str, listen: bool, host: str, port: int) -> None:
         self.url = url
@@ -104,6 +107,8 @@ class UdpTransport:
 
 class MavutilTransport:
     """TCP client/server or serial through pymavlink's mavutil (bytes only; we parse)."""
+
+    datagrams = False
 
     def __init__(self, url: str, device: str, **kwargs: Any) -> None:
         os.environ.setdefault("MAVLINK20", "1")
