@@ -83,14 +83,14 @@ def _vec3(path: str, where: str, raw: Any) -> tuple[float, float, float]:
     if (
         not isinstance(raw, list)
         or len(raw) != 3
-        or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in raw)
+        or not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in raw)
     ):
-        raise ConfigError(f"{path}: '{where}' must be a list of three numbers, got {raw!r}")
+        raise ConfigError(f"{path}: '{where}' must be a list of three finite numbers, got {raw!r}")
     return (float(raw[0]), float(raw[1]), float(raw[2]))
 
 
 def _positive(path: str, where: str, raw: Any) -> float:
-    if isinstance(raw, bool) or not isinstance(raw, int | float) or not raw > 0:
+    if isinstance(raw, bool) or not isinstance(raw, int | float) or not 0 < raw < math.inf:
         raise ConfigError(f"{path}: '{where}' must be a positive number, got {raw!r}")
     return float(raw)
 

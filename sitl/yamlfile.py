@@ -20,7 +20,9 @@ def parse_yaml(text: str, name: str) -> Any:
 def read_yaml(path: str | Path, what: str) -> Any:
     """Parse a YAML file; ``what`` names the kind of file in the error ("world file")."""
     try:
-        text = Path(path).read_text()
+        text = Path(path).read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read {what} ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(f"{path}: {what} is not UTF-8 text (byte {exc.start})") from None
     return parse_yaml(text, str(path))

@@ -135,7 +135,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             rec = read_recording(args.from_recording)
             models = fit(rec, args.method)
         except (RecordingError, ValueError) as e:
-            p.error(str(e))
+            p.error(str(e) if isinstance(e, RecordingError) else f"{args.from_recording}: {e}")
         rec_path = args.from_recording
     else:
         try:

@@ -120,7 +120,7 @@ def _parse_header(obj: Any) -> tuple[str, list[Maneuver], dict[str, Any]]:
         raise _Bad(f"units: expected 'mm', got {obj.get('units')!r}")
     if obj.get("hand_frame", "leap") != "leap":
         raise _Bad(f"hand_frame: expected 'leap', got {obj.get('hand_frame')!r}")
-    if "dofs" in obj and list(obj["dofs"]) != list(DOFS):
+    if "dofs" in obj and (not isinstance(obj["dofs"], list) or obj["dofs"] != list(DOFS)):
         raise _Bad(f"dofs: expected {list(DOFS)}, got {obj['dofs']!r}")
     raw = obj.get("maneuvers", [])
     if not isinstance(raw, list):

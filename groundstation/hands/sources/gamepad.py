@@ -62,8 +62,13 @@ class GamepadMapping:
         path = Path(path)
         try:
             doc = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-        except (OSError, yaml.YAMLError) as e:
-            raise MappingError(f"{path}: cannot read: {e}") from None
+        except OSError as e:
+            raise MappingError(f"{path}: cannot read: {e.strerror or e}") from None
+        except UnicodeDecodeError as e:
+            raise MappingError(f"{path}: not UTF-8 text (byte {e.start})") from None
+        except yaml.YAMLError as e:
+            mark = getattr(e, "problem_mark", None)
+            raise MappingError(f"{path}: not valid YAML{'' if mark is None else f' at line {mark.line + 1}'}") from None
         return cls.from_dict(doc, str(path))
 
     @classmethod
