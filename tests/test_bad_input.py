@@ -540,3 +540,27 @@ def test_bad_gamepad_mapping_is_one_line_naming_the_key(content: str | bytes | N
         GamepadMapping.load(path)
     message = str(info.value)
     assert "\n" not in message and expect in message and str(path.name) in message, message
+
+
+# ---- a few through a real process: what a user's shell sees -------------------------------
+SUBPROCESS = ["world-binary", "fleet-binary", "recording-dofs-number", "cli-sitl-drones-zero", "profile-binary"]
+
+
+@pytest.mark.parametrize("row_id", SUBPROCESS)
+def test_bad_input_in_a_subprocess(row_id: str, tmp_path: Path):
+    import os
+    import subprocess
+    import sys
+
+    row = next(r for r in ROWS if r.id == row_id)
+    for name, content in row.files.items():
+        path = tmp_path / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(content if isinstance(content, bytes) else content.encode())
+    argv = [a.replace("{d}", str(tmp_path)) for a in row.argv]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    out = subprocess.run([sys.executable, "-m", "groundstation.cli", *argv], capture_output=True, text=True,
+                         cwd=tmp_path, env=env, timeout=60)  # fmt: skip
+    assert "Traceback" not in out.stderr + out.stdout
+    assert out.returncode == 2 and len(out.stderr.splitlines()) == 1, out.stderr
+    assert row.expect.replace("{d}", str(tmp_path)) in out.stderr
