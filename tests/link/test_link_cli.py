@@ -67,6 +67,8 @@ def test_status_lists_vehicles_and_replay_summarises_the_tlog(tmp_path: Path):
     assert out.returncode == 0, out.stderr
     rows = [ln.split() for ln in out.stdout.splitlines() if ln.strip()[:1].isdigit()]
     assert [(r[0], r[1], r[2]) for r in rows] == [("1", "px4", "HOLD"), ("2", "ardupilot", "STABILIZE")]
+    (link,) = [ln for ln in out.stdout.splitlines() if ln.startswith("link: ")]
+    assert int(link.split()[1]) > 20 and " 0 refused " in link  # a clean loopback link refuses nothing
     (tlog,) = tmp_path.glob("*.tlog")
     out = subprocess.run([PY, "-m", "groundstation.cli", "replay", str(tlog)], capture_output=True, text=True,
                          timeout=60)  # fmt: skip
