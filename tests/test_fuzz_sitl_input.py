@@ -91,6 +91,8 @@ def test_garbage_and_broken_commands_are_counted_and_change_nothing(flavour: str
             s.sim.step_frame()
         assert time.monotonic() - t0 < 60
         assert s.fleet.handler_errors == 0 and c.rx_dropped >= tally["datagrams"] >= 250
+        print(f"SITL {flavour} garbage ({'signing' if key else 'no key'}): {tally['datagrams']} refused "
+              f"datagrams, {c}")  # fmt: skip
         if key is None:
             return  # garbage-signature frames were real commands to this vehicle
         assert not v.armed and v.mode_name == HOME_MODE[flavour] and s.fleet.commands_received == 0
@@ -123,6 +125,7 @@ def test_broken_commands_without_signing_never_arm(flavour: str):
     try:
         run()
         assert set(seen) == {"crc", "length", "magic", "truncated", "flags"}, seen
+        print(f"SITL {flavour} broken commands: {seen}, {s.link.counters}")
         assert not v.armed and v.mode_name == HOME_MODE[flavour] and s.fleet.commands_received == 0
         assert s.link.peers == {}  # nobody became a telemetry peer by sending junk
     finally:
@@ -144,6 +147,7 @@ def test_unknown_message_ids_are_counted_and_make_no_peer():
     try:
         run()
         assert s.link.counters.rx_unknown == n["frames"] >= 300
+        print(f"SITL unknown ids: {n['frames']} frames, rx_unknown {s.link.counters.rx_unknown}")
         assert s.link.peers == {} and s.link.counters.rx_messages == 0
     finally:
         s.close()
@@ -167,6 +171,7 @@ def test_valid_commands_with_random_fields_never_break_a_handler_or_the_physics(
     try:
         run()
         assert s.link.counters.rx_messages == n["messages"] > 300
+        print(f"SITL {flavour} valid random fields: {n['messages']} messages, 0 handler errors")
     finally:
         s.close()
 
@@ -230,5 +235,7 @@ def test_commands_and_setpoints_with_odd_values_keep_the_simulation_finite(flavo
     try:
         run()
         assert n["messages"] > 300 and s.fleet.commands_received > 100
+        print(f"SITL {flavour} odd commands: {n['messages']} messages, {s.fleet.commands_received} commands, "
+              f"armed at the end: {v.armed}")  # fmt: skip
     finally:
         s.close()

@@ -114,6 +114,7 @@ def test_random_bytes_are_accounted_for_and_change_nothing(key: bytes | None):
     c = s.conn.counters
     assert s.errors == [] and c.rx_messages == 0 and s.dispatched == 0
     assert c.rx_dropped >= seen["datagrams"] > 300
+    print(f"gs random bytes ({'signing' if key else 'no key'}): {seen['datagrams']} datagrams, {c}")
     assert not s.state.armed and s.state.mode == "HOLD" and list(s.fleet.vehicles) == [1]
 
 
@@ -142,6 +143,7 @@ def test_broken_frames_are_refused_and_counted(key: bytes | None):
     assert not s.state.armed and s.state.mode == "HOLD"
     expected = {"crc", "length", "magic", "truncated", "flags"} | ({"garbage-signature"} if key else set())
     assert set(faults) == expected and all(n >= 5 for n in faults.values()), str(faults)
+    print(f"gs broken frames ({'signing' if key else 'no key'}): {faults}, {s.conn.counters}")
     # A good frame still gets through afterwards (nothing left half-parsed).
     good = frame(0, HEARTBEAT_PAYLOAD, sysid=1, compid=1, key=key)
     assert s.conn.feed(good, VEHICLE) == 1 and s.state.armed
@@ -168,6 +170,7 @@ def test_unknown_message_ids_are_counted_and_never_dispatched():
 
     run()
     assert s.conn.counters.rx_unknown == n["frames"] >= 300
+    print(f"gs unknown ids: {n['frames']} frames, rx_unknown {s.conn.counters.rx_unknown}")
     assert s.dispatched == 0 and s.conn.counters.rx_messages == 0
 
 
@@ -188,3 +191,4 @@ def test_valid_frames_with_random_fields_never_break_the_station():
 
     run()
     assert s.conn.counters.rx_messages == n["messages"] > 300 and s.conn.counters.rx_dropped == 0
+    print(f"gs valid random fields: {n['messages']} messages, 0 handler errors")
