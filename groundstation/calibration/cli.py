@@ -139,7 +139,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             rec = read_recording(args.from_recording)
             models = fit(rec, args.method)
         except (RecordingError, ValueError) as e:
-            p.error(str(e))
+            p.error(str(e) if isinstance(e, RecordingError) else f"{args.from_recording}: {e}")
         out.write(f"fit ({args.method}):\n{result_table(models)}\n")
         try:
             path = prof.save_profile(build_profile(name, models, args.method, rec, args.from_recording, pdir), target,
