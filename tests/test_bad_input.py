@@ -316,7 +316,7 @@ ROWS: list[Row] = [
     fleet("binary", "f.yaml", b"\xff\xfe\x00\x01garbage"),
     # ---- command-line values -----------------------------------------------------------------------------
     Row("cli-gs-unknown-command", ["hover"], "unknown command 'hover'"),
-    flag("fly", "not-headless", "--headless", "--sitl", "1"),
+    flag("fly", "no-terminal", "needs a terminal (--headless", "--sitl", "1"),
     flag("fly", "sitl-zero", "--sitl", "--headless", "--sitl", "0"),
     flag("fly", "sitl-text", "--sitl", "--headless", "--sitl", "four"),
     flag("fly", "no-source", "--sitl", "--headless"),
@@ -452,17 +452,11 @@ ROWS: list[Row] = [
     flag("demo", "autopilot", "--autopilot", "--autopilot", "inav"),
     flag("demo", "seconds", "--seconds", "--seconds", "x"),
     flag("demo", "profile", "profile 'nobody'", "--profile", "nobody", "--profiles-dir", "{d}/profiles"),
-]
-
-
-# gs fly accepts these and starts a simulator (then fails late, or flies): the checks belong in
-# groundstation/flight/fly.py, which another change owns now. Not run (each would launch a SITL);
-# strict, so they must be turned on when fly.py validates them.
-FLY_GAPS: list[Row] = [
     flag("fly", "sitl-speed", "--sitl-speed", "--headless", "--sitl", "1", "--sitl-speed", "-2"),
     flag("fly", "timeout", "--timeout", "--headless", "--sitl", "1", "--timeout", "-5"),
     flag("fly", "duration", "--duration", "--headless", "--sitl", "1", "--course", "", "--duration", "nan"),
     flag("fly", "autopilot", "banana", "--headless", "--sitl", "1", "--autopilot", "banana"),
+    flag("fly", "seconds", "--seconds", "--sitl", "1", "--seconds", "-1"),
 ]
 
 
@@ -495,13 +489,6 @@ def test_bad_input_is_one_line_exit_2(row: Row, tmp_path: Path, capsys: pytest.C
     assert code == 2, (code, err)
     assert len(lines) == 1, err
     assert row.expect.replace("{d}", str(tmp_path)) in lines[0], lines[0]
-
-
-@pytest.mark.xfail(strict=True, run=False, reason="gs fly does not validate these values yet (see FLY_GAPS)")
-@pytest.mark.parametrize("row", FLY_GAPS, ids=[r.id for r in FLY_GAPS])
-def test_fly_values_not_checked_yet(row: Row, tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                    monkeypatch: pytest.MonkeyPatch):  # fmt: skip
-    test_bad_input_is_one_line_exit_2(row, tmp_path, capsys, monkeypatch)
 
 
 def test_the_table_covers_every_file_type_and_command():

@@ -243,6 +243,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.error(f"argument --sitl: expected 1..254 drones, got {args.sitl}")
     if args.connect and args.drones < 1:
         p.error("argument --drones: with --connect, say how many vehicles to fly")
+    if not (math.isfinite(args.sitl_speed) and args.sitl_speed > 0):
+        p.error(f"argument --sitl-speed: expected a positive number, got {args.sitl_speed:g}")
+    if not (math.isfinite(args.timeout) and args.timeout > 0):
+        p.error(f"argument --timeout: expected a positive number of seconds, got {args.timeout:g}")
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        p.error(f"argument --duration: expected a positive number of seconds, got {args.duration:g}")
+    if not (math.isfinite(args.seconds) and args.seconds >= 0):
+        p.error(f"argument --seconds: expected 0 or more seconds, got {args.seconds:g}")
+    if args.sitl is not None:
+        from sitl.sim import autopilot_names
+
+        try:
+            autopilot_names(args.autopilot, args.sitl)
+        except ValueError as e:
+            p.error(f"argument {e}")
     if args.report is not None and args.report.exists() and not args.force:
         p.error(f"argument --report: {args.report} exists (use --force to overwrite)")
     from sitl.errors import ConfigError
@@ -288,6 +303,8 @@ def _screen(args: argparse.Namespace, p: OneLineParser) -> int:
         except ProfileError as e:
             p.error(str(e))
     course = load_course(args.course) if args.course else None
+    if not (sys.stdin.isatty() and sys.stdout.isatty()):
+        p.error("the flight screen needs a terminal (--headless flies the scripted pilot and writes a report)")
     opts = ScreenOptions(drones=args.sitl or 0, autopilot=args.autopilot, sitl_speed=args.sitl_speed,
                          connect=tuple(args.connect or ()), expect=args.drones, course=course, mapper=mapper,
                          input=spec, seconds=args.seconds, tlog=not args.no_tlog, sessions_dir=args.sessions_dir,

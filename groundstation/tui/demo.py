@@ -52,6 +52,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         course = load_course(args.course)
     except (ProfileError, ConfigError) as e:
         parser().error(str(e))
+    if not (sys.stdin.isatty() and sys.stdout.isatty()):
+        parser().error("the demo is a terminal screen: run it in a terminal")
     return asyncio.run(run(options(args, ProfileMapper(profile), course)))
 
 
