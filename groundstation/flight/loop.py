@@ -19,6 +19,7 @@ import numpy as np
 from scipy.spatial.distance import pdist
 
 from groundstation.course.course import Course
+from groundstation.link import flavours
 from groundstation.link.fleet import Fleet
 from groundstation.link.streamer import Setpoint
 from groundstation.swarm import reynolds, safety
@@ -29,6 +30,8 @@ DRONE_RADIUS_M = 0.35
 LEASH_M = 3.0  # furthest the leader's reference may run ahead of the leader
 HOLD_BRAKE_GAIN = 2.0  # held vehicles are commanded -gain x their measured velocity on top of zero
 SPIN_S = 0.004  # the last stretch before a deadline is waited out in select, not on a timer
+# LOCAL_POSITION_NED is asked for at 50 Hz: 25 missing in a row is a cut link, not packet loss.
+POSITION_STALE_S = 0.5
 
 
 @dataclass
@@ -81,7 +84,24 @@ class SwarmLoop:
         self._sph_r = np.array([s.radius_m for s in spheres])
 
     def _positions(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.fleet.kinematics(self.sysids)
+        """Positions, velocities, and which vehicles are out of the swarm.
+
+        Out means lost (no heartbeat), or a position older than ``POSITION_STALE_S`` (the link
+        is cut: the heartbeat timeout takes seconds, and meanwhile the vehicle would count as a
+        neighbour that takes its share of every separation correction it never receives), or not
+        flying on our setpoints (disarmed, or its own failsafe put it in another mode). A vehicle
+        out of the swarm gets no command and is an obstacle at its last known position; the
+        leader out holds the swarm. A vehicle comes back only once it is in the external-control
+        mode again, which gs never switches it to by itself.
+        """
+        pos, vel, lost = self.fleet.kinematics(self.sysids)
+        now = self.fleet.now()
+        for k, sysid in enumerate(self.sysids):
+            s = self.fleet.vehicles[sysid].state
+            external = flavours.INTENT.get(s.flavour, {}).get("external", s.mode)
+            if not lost[k] and (now - s.local_t > POSITION_STALE_S or not s.armed or s.mode != external):
+                lost[k] = True
+        return pos, vel, lost
 
     def _static_obstacles(self, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Nearest points of gate frames and boxes (axis-aligned here) and sphere surfaces."""
