@@ -23,6 +23,7 @@ import numpy as np
 from groundstation.cliutil import OneLineParser
 
 HARD_LANDING_MPS = 3.0  # the default airframe's hard_landing_speed
+TAKEOFF_ATTEMPTS = 3
 
 
 async def fly(args: argparse.Namespace) -> dict[str, Any]:
@@ -54,8 +55,14 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             expected = args.sitl or args.drones
             ids = await fleet.wait_for_vehicles(expected, 20)
             altitude = course.start_altitude_m if course else 3.0
-            took = await fleet.each(lambda s: fleet.enter_external_control(s, altitude), ids)
-            failed = {s: o.error for s, o in took.items() if not o.ok}
+            # On a lossy link a take-off step can fail all its command tries: those vehicles try
+            # again (each step is idempotent: an armed vehicle in the air is not taken off again).
+            failed: dict[int, str] = {}
+            for _ in range(TAKEOFF_ATTEMPTS):
+                took = await fleet.each(lambda s: fleet.enter_external_control(s, altitude), failed or ids)
+                failed = {s: o.error for s, o in took.items() if not o.ok}
+                if not failed:
+                    break
             if failed:
                 raise RuntimeError(f"could not take control of {failed}")
             progress = GateProgress(course) if course else None
@@ -141,7 +148,8 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                 "vehicles": [
                     {"sysid": s, "role": "leader" if s == ids[0] else "follower",
                      "setpoint_rate_hz": round(rates[s] / max(flight_s, 1e-9), 1),
-                     "link_lost_events": lost_events[s], "final_mode": snaps[s].mode,
+                     "link_lost_events": lost_events[s], "packet_loss": round(snaps[s].packet_loss, 3),
+                     "final_mode": snaps[s].mode,
                      "armed_at_end": snaps[s].armed, "landed": landed[s].ok}
                     for s in ids
                 ],

@@ -43,6 +43,8 @@ log = logging.getLogger(__name__)
 
 MAV_TYPE_GCS = 6
 FORCE_DISARM = 21196
+SETUP_ROUNDS = 4  # times a vehicle's setup requests are asked before giving up on them
+HOME_WAIT_S = 5.0  # PX4 take-off waits this long for the home position (asked for at discovery)
 
 # Streams the control loop and the TUI need (Hz), requested with SET_MESSAGE_INTERVAL.
 DEFAULT_RATES_HZ = {
@@ -286,16 +288,28 @@ class Fleet:
             if o is not None and (s.frame is None or s.frame.origin != o):
                 s.frame = LocalFrame.between(o, self.swarm_origin)
 
-    async def _setup_vehicle(self, sysid: int) -> None:
-        """Ask for the origin and home, and the telemetry rates the control loop needs."""
-        requests = [self.command(sysid, 512, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN),
-                    self.command(sysid, 512, mavlink.MAVLINK_MSG_ID_HOME_POSITION)]  # fmt: skip
+    async def _setup_vehicle(self, sysid: int, rounds: int = SETUP_ROUNDS) -> None:
+        """Ask for the origin and home, and the telemetry rates the control loop needs.
+
+        A request that timed out is asked again, for up to ``rounds`` rounds: on a lossy link one
+        command in 15 fails all its tries (30% loss each way), and a vehicle left at its default
+        stream rates (LOCAL_POSITION_NED at 1 Hz on PX4's GCS link) cannot be flown.
+        """
+        requests: list[tuple[float, ...]] = [(512, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN),
+                                             (512, mavlink.MAVLINK_MSG_ID_HOME_POSITION)]  # fmt: skip
         for name, hz in self.config.rates_hz.items():
             msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
-            requests.append(self.command(sysid, 511, msg_id, 1e6 / hz if hz > 0 else -1))
-        for outcome in await asyncio.gather(*requests, return_exceptions=True):
-            if isinstance(outcome, Exception) and not isinstance(outcome, LinkCommandError):
-                log.warning("vehicle %d setup: %s", sysid, outcome)
+            requests.append((511, msg_id, 1e6 / hz if hz > 0 else -1))
+        for _ in range(rounds):
+            outcomes = await asyncio.gather(*(self.command(sysid, int(r[0]), *r[1:]) for r in requests),
+                                            return_exceptions=True)  # fmt: skip
+            for outcome in outcomes:
+                if isinstance(outcome, Exception) and not isinstance(outcome, LinkCommandError):
+                    log.warning("vehicle %d setup: %s", sysid, outcome)
+            requests = [r for r, o in zip(requests, outcomes, strict=True) if isinstance(o, CommandTimeout)]
+            if not requests or sysid not in self.vehicles:
+                return
+        log.warning("vehicle %d setup: no answer to %d requests", sysid, len(requests))
 
     # ---- periodic tasks -----------------------------------------------------------------
     def _send_heartbeats(self) -> None:
@@ -487,6 +501,9 @@ class Fleet:
             await self.arm(sysid)
             await self.command(sysid, 22, 0, 0, 0, 0, 0, 0, altitude_m)
             return
+        if entry.state.home is None:  # asked for at discovery; on a lossy link it may still be coming
+            with contextlib.suppress(TimeoutError):
+                await self.wait_until(lambda: entry.state.home is not None, HOME_WAIT_S, "home position")
         home = entry.state.home
         if home is None:
             raise LinkCommandError(sysid, "takeoff", "home position not known yet")
