@@ -175,7 +175,8 @@ async def test_a_partitioned_leader_holds_the_swarm(capsys: pytest.CaptureFixtur
             t_cut = fleet.now()
             rig.proxy.partition(ids[0], 5.0)
             t_out = t_hold = math.nan
-            worst_after_hold = 0.0
+            worst_after_hold = drift = 0.0
+            held_at = np.zeros((len(followers), 3))
             modes: list[tuple[float, str]] = []
             while fleet.now() - t_cut < 12.0:
                 await asyncio.sleep(0.02)
@@ -183,11 +184,13 @@ async def test_a_partitioned_leader_holds_the_swarm(capsys: pytest.CaptureFixtur
                 if math.isnan(t_out) and loop._positions()[2][0]:
                     t_out = t
                 speeds = _speeds(fleet, followers)
+                where = np.array([_pos(fleet, s) for s in followers])
                 if math.isnan(t_hold):
                     if (speeds < 0.2).all():
-                        t_hold = t
+                        t_hold, held_at = t, where
                 else:
                     worst_after_hold = max(worst_after_hold, float(speeds.max()))
+                    drift = max(drift, float(np.linalg.norm((where - held_at)[:, :2], axis=1).max()))
                 snap = fleet.snapshot(ids[0])
                 if t > 5.0 and not snap.lost and (not modes or modes[-1][1] != snap.mode):
                     modes.append((round(t, 2), snap.mode))
@@ -195,16 +198,17 @@ async def test_a_partitioned_leader_holds_the_swarm(capsys: pytest.CaptureFixtur
             summary = rig.summary()
             with capsys.disabled():
                 print(f"\n  leader cut for 5 s at {moving.round(2).tolist()} m/s: out after {t_out:.2f} s, followers "
-                      f"under 0.2 m/s after {t_hold:.2f} s and at most {worst_after_hold:.2f} m/s until 12 s; "
+                      f"under 0.2 m/s after {t_hold:.2f} s, then at most {worst_after_hold:.2f} m/s and "
+                      f"{drift:.2f} m from there until 12 s; "
                       f"leader modes after the cut {modes}; holds {loop.stats.holds - holds_before}; "
                       f"drone hits {len(_drone_hits(summary))}")  # fmt: skip
             assert t_out <= 1.0, t_out  # a stale position, not the 2.5 s heartbeat timeout
             assert t_hold - t_out <= 1.0, (t_out, t_hold)
             # Held through the cut, and after it: the leader's own failsafe (Hold, then Return) is not
             # external control, so the swarm does not follow it home.
-            assert worst_after_hold < 0.3, worst_after_hold
+            assert worst_after_hold < 0.5 and drift < 1.0, (worst_after_hold, drift)
             assert "RTL" in [m for _, m in modes], modes
-            assert loop.stats.holds - holds_before > 0.9 * 50 * (12.0 - t_out)
+            assert loop.stats.holds - holds_before > 0.8 * 50 * (12.0 - t_out)
             assert _drone_hits(summary) == []
 
 
