@@ -5,8 +5,14 @@ from __future__ import annotations
 
 import asyncio
 
+from groundstation.calibration.profile import load_profile
+from groundstation.calibration.run import CalibrationRun
+from groundstation.calibration.schedule import Schedule
+from groundstation.calibration.session import SyntheticSource
 from groundstation.flight.kill import KillSwitch
+from groundstation.hands.sources.synthetic import preset
 from groundstation.tui.app import Confirm, FlightApp
+from groundstation.tui.calibrate import CalibrationScreen
 from groundstation.tui.view import FlightView, VehicleRow
 from groundstation.tui.widgets import KillBanner, VehicleTable
 
@@ -20,6 +26,7 @@ class StandIn:
         self.kill = KillSwitch()
         self.killed = False
         self.alt = 4.0 if airborne else 0.0
+        self.hands_for_calibration = SyntheticSource(preset("common", "mild"), 3)
 
     def view(self) -> FlightView:
         rows = [VehicleRow(k + 1, "leader" if k == 0 else "follower", "OFFBOARD", self.alt > 0, self.alt, 1.0, 80.0,
@@ -40,6 +47,13 @@ class StandIn:
 
     def key(self, key: str, now: float) -> bool:
         self.calls.append(f"key:{key}")
+        return True
+
+    def calibration_source(self):
+        return self.hands_for_calibration
+
+    def use_profile(self, profile) -> bool:
+        self.calls.append(f"profile:{profile.name}:{len(profile.dofs)}")
         return True
 
     def alert(self, text: str) -> None:
@@ -143,3 +157,52 @@ async def test_quit_while_airborne_asks_and_quits_only_on_yes():
         await pilot.press("y")
         await asyncio.sleep(0.3)
     assert "stop" in s.calls
+
+
+async def test_calibrate_opens_the_calibration_screen_on_the_ground_and_flies_the_new_profile(tmp_path):
+    s = StandIn(airborne=True)
+    runs: list[CalibrationRun] = []
+
+    def calibrator(source):
+        (tmp_path / "profiles").mkdir(exist_ok=True)
+        (tmp_path / "profiles" / "alice.yaml").write_text("old\n")
+        runs.append(
+            CalibrationRun(
+                "alice",
+                source,
+                Schedule(),
+                tmp_path / "rec.jsonl.gz",
+                tmp_path / "profiles" / "alice.yaml",
+                speed=0,
+                profiles_root=tmp_path / "profiles",
+            )
+        )
+        return runs[-1]
+
+    async def setup() -> StandIn:
+        return s
+
+    app = FlightApp(setup, lambda: s.now, calibrator=calibrator)  # type: ignore[arg-type]
+    async with app.run_test(size=(100, 36)) as pilot:
+        await pilot.pause(0.3)
+        await pilot.press("c")  # airborne: refused
+        await pilot.pause(0.1)
+        assert not runs and any("land first" in c for c in s.calls)
+        s.alt = 0.0
+        await pilot.pause(0.3)
+        await pilot.press("c")
+        await pilot.pause(0.2)
+        assert isinstance(app.screen, CalibrationScreen) and len(runs) == 1
+        for _ in range(200):
+            if runs[0].state().phase == "results":
+                break
+            await pilot.pause(0.1)
+        await pilot.pause(0.3)
+        await pilot.press("s")  # the profile exists: asks before replacing it
+        await pilot.pause(0.2)
+        assert isinstance(app.screen, Confirm)
+        await pilot.press("y")
+        await pilot.pause(0.3)
+        assert not isinstance(app.screen, (CalibrationScreen, Confirm))
+    assert "profile:alice:4" in s.calls
+    assert set(load_profile(tmp_path / "profiles" / "alice.yaml").dofs) == {"x", "y", "z", "s"}

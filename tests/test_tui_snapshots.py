@@ -55,6 +55,12 @@ class FixedFlight:
     def key(self, key: str, now: float) -> bool:
         return False
 
+    def calibration_source(self):
+        return None
+
+    def use_profile(self, profile) -> bool:
+        return False
+
     def alert(self, text: str) -> None:
         pass
 

@@ -59,6 +59,9 @@ class LiveSessionSource:
         self.name = source.name
 
     def session_frames(self, schedule: Schedule) -> Iterator[HandFrame]:
+        if self.source.running:  # already running for someone else (a flight session): only listen
+            yield from self._tap(schedule)
+            return
         samples: queue.Queue[object] = queue.Queue()
         loop = asyncio.new_event_loop()
         self.source.listeners.append(samples.put)
@@ -91,6 +94,23 @@ class LiveSessionSource:
                 asyncio.run_coroutine_threadsafe(self.source.stop(), loop).result(timeout=3.0)
                 loop.call_soon_threadsafe(loop.stop)
             thread.join(timeout=3.0)
+
+    def _tap(self, schedule: Schedule) -> Iterator[HandFrame]:
+        samples: queue.Queue[object] = queue.Queue()
+        self.source.listeners.append(samples.put)
+        t0 = time.monotonic() - schedule.start_s
+        offset = time.monotonic() - self.source.clock()  # the source's clock to this thread's
+        try:
+            while time.monotonic() - t0 < schedule.duration_s:
+                try:
+                    sample = samples.get(timeout=0.1)
+                except queue.Empty:
+                    continue
+                t = sample.t_s + offset - t0 if isinstance(sample, HandFrame) else -1.0
+                if isinstance(sample, HandFrame) and schedule.start_s <= t < schedule.duration_s:
+                    yield HandFrame(t, sample.right, sample.left)
+        finally:
+            self.source.listeners.remove(samples.put)
 
 
 class SessionCancelled(Exception):

@@ -316,7 +316,8 @@ def _screen(args: argparse.Namespace, p: OneLineParser) -> int:
     opts = ScreenOptions(drones=args.sitl or 0, autopilot=args.autopilot, sitl_speed=args.sitl_speed,
                          connect=tuple(args.connect or ()), expect=args.drones, course=course, mapper=mapper,
                          input=spec, seconds=args.seconds, tlog=not args.no_tlog, sessions_dir=args.sessions_dir,
-                         greeting=[f"input: {spec}; press t to arm and take off"])  # fmt: skip
+                         greeting=[f"input: {spec}; press t to arm and take off"], profile_name=args.profile,
+                         profiles_dir=Path(args.profiles_dir) if args.profiles_dir else None)  # fmt: skip
     try:
         return asyncio.run(run(opts))
     except (RuntimeError, TimeoutError) as exc:

@@ -4,14 +4,15 @@ Refreshed from a :class:`FlightView` ten times a second; the control loop runs a
 on the same event loop and never waits for the screen. Keys (also in the footer): ``t`` arm and
 take off all (asks first), ``l`` land all, ``b`` return to launch, space hold, tab hands /
 keyboard, arrows or WASD, R/F, Q/E fly from the keyboard (taking over from the hands), ``v``
-select the next vehicle, ``x`` twice within 1 s kill (force disarm, with a warning after the
-first press), ``ctrl+q`` quit (asks first while airborne).
+select the next vehicle, ``c`` calibrate (on the ground: the calibration screen on the session's
+hand source, and the new profile flies from then on), ``x`` twice within 1 s kill (force disarm,
+with a warning after the first press), ``ctrl+q`` quit (asks first while airborne).
 """
 
 from __future__ import annotations
 
 from collections.abc import Awaitable, Callable
-from typing import ClassVar, Protocol
+from typing import TYPE_CHECKING, ClassVar, Protocol
 
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
@@ -21,6 +22,11 @@ from textual.screen import ModalScreen
 from textual.widgets import Footer, Label, Static
 
 from groundstation.tui.view import FlightView
+
+if TYPE_CHECKING:
+    from groundstation.calibration.profile import Profile
+    from groundstation.calibration.run import CalibrationRun
+    from groundstation.calibration.session import SessionSource
 from groundstation.tui.widgets import AlertLog, DofPanel, KillBanner, StatusBar, SwarmPlot, VehicleTable
 
 REFRESH_S = 0.1
@@ -37,6 +43,8 @@ class Session(Protocol):
     def switch_source(self, to: str | None = None) -> str: ...
     def key(self, key: str, now: float) -> bool: ...
     def alert(self, text: str) -> None: ...
+    def calibration_source(self) -> SessionSource | None: ...
+    def use_profile(self, profile: Profile) -> bool: ...
     async def takeoff_all(self) -> None: ...
     async def land_all(self) -> None: ...
     async def rtl_all(self) -> None: ...
@@ -82,6 +90,7 @@ class FlightApp(App[None]):
         Binding("space", "hold", "hold"),
         Binding("tab", "switch", "hands/keys", priority=True),
         Binding("v", "select", "vehicle"),
+        Binding("c", "calibrate", "calibrate"),
         Binding("x", "kill", "KILL x2"),
         Binding("ctrl+q", "quit_safely", "quit", priority=True),
     ]
@@ -90,9 +99,11 @@ class FlightApp(App[None]):
     )
 
     def __init__(self, setup: Callable[[], Awaitable[Session]], clock: Callable[[], float],
-                 teardown: Callable[[], Awaitable[None]] | None = None) -> None:  # fmt: skip
+                 teardown: Callable[[], Awaitable[None]] | None = None,
+                 calibrator: Callable[[SessionSource], CalibrationRun] | None = None) -> None:  # fmt: skip
         super().__init__()
         self._setup = setup
+        self.calibrator = calibrator  # makes a calibration run of the operator's profile from a hand source
         self._teardown = teardown
         self.clock = clock
         self.session: Session | None = None
@@ -177,6 +188,31 @@ class FlightApp(App[None]):
 
     def action_select(self) -> None:
         self.selected += 1
+
+    def action_calibrate(self) -> None:
+        """On the ground: the calibration screen on the session's own hand source; once saved, the
+        session flies with the new profile."""
+        if self.session is None:
+            return
+        if self._airborne():
+            self.session.alert("calibration: land first (the imitation session needs the swarm on the ground)")
+            return
+        source = self.session.calibration_source()
+        if source is None:
+            self.session.alert("calibration: needs hand input (gs fly --input ...)")
+            return
+        if self.calibrator is None:
+            self.session.alert("calibration: only for an operator's own profile (gs fly --profile NAME)")
+            return
+        from groundstation.tui.calibrate import CalibrationScreen
+
+        run = self.calibrator(source)
+
+        def done(code: int | None) -> None:
+            if code == 0 and self.session is not None:
+                self.session.use_profile(run.profile())
+
+        self.push_screen(CalibrationScreen(run, source.name), done)
 
     async def action_kill(self) -> None:
         if self.session is not None:

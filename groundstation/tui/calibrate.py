@@ -15,6 +15,7 @@ times a second and never waits for it.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import ClassVar, Protocol
 
 import numpy as np
@@ -322,6 +323,19 @@ class CalibrationScreen(Screen[int]):
     def action_save(self) -> None:
         if not self._can_act():
             return
+        target = getattr(self.run_, "profile_path", None)
+        if isinstance(target, Path) and target.exists() and not getattr(self.run_, "force", True):
+
+            def answered(yes: bool | None) -> None:
+                if yes:
+                    self.run_.force = True  # type: ignore[attr-defined]
+                    self._save()
+
+            self.app.push_screen(Confirm(f"{target} exists. Replace it with this calibration?"), answered)
+            return
+        self._save()
+
+    def _save(self) -> None:
         try:
             self.saved = self.run_.save()
         except (OSError, ValueError, RuntimeError) as e:

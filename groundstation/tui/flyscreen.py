@@ -20,6 +20,8 @@ import numpy as np
 
 if TYPE_CHECKING:
     from groundstation.calibration.mapping import ProfileMapper
+    from groundstation.calibration.run import CalibrationRun
+    from groundstation.calibration.session import SessionSource
     from groundstation.course.course import Course
     from groundstation.flight.sitl_launch import SitlLaunch
     from groundstation.hands.clutch import Clutch
@@ -99,6 +101,8 @@ class ScreenOptions:
     tlog: bool = True
     sessions_dir: Path | None = None
     greeting: list[str] = field(default_factory=list)
+    profile_name: str | None = None  # the operator whose profile ``c`` (calibrate) refits
+    profiles_dir: Path | None = None
 
 
 def check_input(spec: str, has_profile: bool) -> str | None:
@@ -243,7 +247,28 @@ def build(opts: ScreenOptions) -> Built:
         if launch is not None:
             launch.stop()
 
-    return Built(FlightApp(setup, fleet.now, teardown), holder, thread, launch)
+    return Built(FlightApp(setup, fleet.now, teardown, calibrator(opts)), holder, thread, launch)
+
+
+def calibrator(opts: ScreenOptions) -> Callable[[SessionSource], CalibrationRun] | None:
+    """How the flight screen's ``c`` makes a calibration of the operator's profile."""
+    name = opts.profile_name
+    if name is None:
+        return None
+
+    def make(source: SessionSource) -> CalibrationRun:
+        from datetime import UTC, datetime
+
+        from groundstation.calibration.profile import profiles_dir, recordings_dir
+        from groundstation.calibration.run import CalibrationRun
+        from groundstation.calibration.schedule import Schedule
+
+        pdir = profiles_dir(str(opts.profiles_dir) if opts.profiles_dir else None)
+        stamp = datetime.now(UTC).strftime("%Y-%m-%dT%H-%M-%S")
+        return CalibrationRun(name, source, Schedule(), recordings_dir(pdir) / f"{name}-{stamp}.jsonl.gz",
+                              pdir / f"{name}.yaml", profiles_root=pdir)  # fmt: skip
+
+    return make
 
 
 async def run(opts: ScreenOptions) -> int:

@@ -233,6 +233,12 @@ class ReplaySession:
     def switch_source(self, to: str | None = None) -> str:
         return "replay"
 
+    def calibration_source(self) -> None:
+        return None
+
+    def use_profile(self, profile: object) -> bool:
+        return False
+
     def key(self, key: str, now: float) -> bool:
         return False
 

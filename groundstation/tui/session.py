@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import asyncio
 import collections
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from groundstation.calibration.mapping import ProfileMapper
+from groundstation.calibration.profile import Profile
 from groundstation.course.course import Course, gate_frame
 from groundstation.flight.hand_pilot import HandPilot
 from groundstation.flight.kill import KillSwitch, confirmed_kill
@@ -25,6 +26,9 @@ from groundstation.link.fleet import Fleet
 from groundstation.swarm.leader import DofCommand, LeaderCommander, LeaderConfig
 from groundstation.tui.keyboard import KEYS, KeyboardPilot
 from groundstation.tui.view import FlightView, VehicleRow
+
+if TYPE_CHECKING:
+    from groundstation.calibration.session import SessionSource
 
 
 def _percent(fraction: float | None) -> float | None:
@@ -99,6 +103,39 @@ class FlightSession:
         self.keyboard.release_all()
         self.alert(f"control: {target}")
         return target
+
+    def calibration_source(self) -> SessionSource | None:
+        """What imitates the calibration schedule: the running tracker, tapped; a synthetic
+        operator of the same subject; a replayed recording's own session (None without hands)."""
+        from groundstation.calibration.session import LiveSessionSource, SyntheticSource
+        from groundstation.hands.sources.live_synthetic import SyntheticLiveSource
+        from groundstation.hands.sources.replay import ReplaySource
+
+        src = self.hand_source
+        if src is None:
+            return None
+        if isinstance(src, SyntheticLiveSource):
+            return SyntheticSource(src.subject, seed=7)
+        if isinstance(src, ReplaySource):
+            return src
+        return LiveSessionSource(src)
+
+    def use_profile(self, profile: Profile) -> bool:
+        """Fly with a new profile from now on (on the ground only: a mapping must not change in flight)."""
+        if self.flying or self.hands is None:
+            self.alert("a new profile is taken on the ground only" if self.flying else "no hand source in this session")
+            return False
+        self.mapper = ProfileMapper(profile)
+        self.hands.mapper = self.mapper
+        if self.source == "hands":
+            old = self.loop.commander
+            new = LeaderCommander(self._config(), old.target)
+            new.spread = new.spread_origin = old.spread
+            self.loop.commander = self.hands.commander = new
+        self.hands.clutch.release()
+        modes = " ".join(f"{d}:{m.mode[0].upper()}" for d, m in profile.dofs.items())
+        self.alert(f"profile {profile.name}: {modes}")
+        return True
 
     def key(self, key: str, now: float) -> bool:
         """A flying key; it takes over from the hands."""

@@ -101,6 +101,12 @@ class ThreadedSession:
     def alert(self, text: str) -> None:
         self.thread.run_sync(self.inner.alert, text)
 
+    def calibration_source(self) -> Any:
+        return self.thread.run_sync(self.inner.calibration_source)
+
+    def use_profile(self, profile: Any) -> bool:
+        return bool(self.thread.run_sync(self.inner.use_profile, profile))
+
     async def takeoff_all(self) -> None:
         await self.thread.call(self.inner.takeoff_all())
 
