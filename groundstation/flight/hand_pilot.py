@@ -1,9 +1,11 @@
 """Hands to DoF commands for the control loop: source -> profile mapping -> clutch -> command.
 
 Every frame the source publishes goes through the profile's mapping (so its filter sees the
-tracker's rate, not the loop's). The loop asks for a command each tick and gets None — hold —
-when the newest frame is stale, the clutch is released, or nothing the profile needs is
-tracked.
+tracker's rate, not the loop's). The loop asks for a command each tick and gets None — the
+dead-man: the swarm holds where it is — when the newest frame is stale or nothing the profile
+needs is tracked. With the clutch released on a hand still in view it gets a ``hold`` command:
+the reference stays where the hand left it, so the swarm completes the move it was given and
+stops there (re-gripping then carries on from that reference, losing nothing).
 
 Engaging is bumpless: at that instant the mapping is re-centred on the current hand pose
 (velocity DoFs: this pose means no motion) and the leader commander re-references every
@@ -46,8 +48,11 @@ class HandPilot:
                 self._rereference = True
                 self.engages += 1
         out = self.mapper.update(sample)
-        cmd = self.mapper.command(out) if engaged else None
-        if cmd is not None and self._rereference and self.commander is not None:
+        cmd = self.mapper.command(out)
+        if cmd is not None and not engaged:
+            # Let go of on a hand still in view: hold the reference where the hand left it.
+            cmd = DofCommand(t_s=cmd.t_s, hold=True)
+        if cmd is not None and engaged and self._rereference and self.commander is not None:
             self.commander.rereference(cmd)
             self._rereference = False
         self._command = cmd

@@ -132,7 +132,7 @@ class SwarmLoop:
         leader_ok = not lost[0]
         fresh = sample if sample is not None and age <= self.limits.deadman_s else None
         if fresh is not None and leader_ok:
-            ref = self.commander.update(fresh, self.dt)
+            ref = self.commander.reference() if fresh.hold else self.commander.update(fresh, self.dt)
         else:
             self.commander.hold_at(pos[0])
             ref = self.commander.reference()  # hold: not a zero command (position DoFs would go home)

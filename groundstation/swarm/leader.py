@@ -15,13 +15,19 @@ import numpy as np
 
 @dataclass(frozen=True)
 class DofCommand:
-    """One operator sample; values are nominally in [-1, 1]; ``t_s`` is when it was sampled."""
+    """One operator sample; values are nominally in [-1, 1]; ``t_s`` is when it was sampled.
+
+    ``hold``: the operator, tracked and present, holds the reference where it is (a clutch let go
+    of on a visible hand, like lifting a mouse): the swarm completes the move it was given and
+    stops there. It is live input, not stale input (which holds the swarm where it is now).
+    """
 
     x: float = 0.0
     y: float = 0.0
     z: float = 0.0
     spread: float = 0.0
     t_s: float = 0.0
+    hold: bool = False
 
     def vector(self) -> np.ndarray:
         return np.array([self.x, self.y, self.z, self.spread], dtype=float)

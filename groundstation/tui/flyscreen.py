@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     from groundstation.tui.threaded import SessionThread
 
 INPUTS = "keyboard, synthetic[:PRESET], replay:FILE, leap, camera"
-REACH_M = 1.4  # how far (in swarm metres) the synthetic operator's hand goes from centre before re-gripping
+REACH_M = 1.8  # how far (in swarm metres) the synthetic operator's hand goes from centre before re-gripping
 RETURN_MPS = 2.0  # how fast the released hand comes back to centre (in swarm metres per second)
 SETTLE_S = 0.6  # the hand rests at centre this long before gripping again (longer than the operator's lag)
 

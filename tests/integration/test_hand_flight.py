@@ -29,7 +29,9 @@ def _speeds(fleet: Fleet, ids: list[int]) -> np.ndarray:
     return np.array([np.linalg.norm(fleet.snapshot(s).vel_enu_mps) for s in ids])
 
 
-async def test_clutch_engage_is_bumpless_and_release_stops_the_swarm(capsys: pytest.CaptureFixture[str]):
+async def test_clutch_engage_is_bumpless_and_release_stops_the_swarm_at_the_reference(
+    capsys: pytest.CaptureFixture[str],
+):
     profile = load_profile(find_profile("example", Path("/nonexistent")))
     mapper = ProfileMapper(profile)
     with run_sitl(4, "px4") as sitl:
@@ -52,9 +54,12 @@ async def test_clutch_engage_is_bumpless_and_release_stops_the_swarm(capsys: pyt
             pilot.commander = loop.commander
             await source.start()
             task = asyncio.create_task(loop.run(lambda: False, 120))
-            await asyncio.sleep(2.0)  # released: the loop holds every vehicle
-            assert loop.stats.holds > 80
+            start_pos = np.array(fleet.snapshot(ids[0]).pos_enu_m)
+            await asyncio.sleep(2.0)  # released on a visible hand: the reference stays where it is
+            held = pilot(fleet.now())
+            assert held is not None and held.hold and loop.stats.holds < 10  # only before the first frame
             before = np.array([fleet.snapshot(s).pos_enu_m for s in ids])
+            assert float(np.linalg.norm(before[0] - start_pos)) < 0.2
             clutch.key_held = True
             await asyncio.sleep(3.0)
             after = np.array([fleet.snapshot(s).pos_enu_m for s in ids])
@@ -77,10 +82,23 @@ async def test_clutch_engage_is_bumpless_and_release_stops_the_swarm(capsys: pyt
             assert moving[0] > 0.4, moving
             clutch.key_held = False
             t_release = fleet.now()
-            await fleet.wait_until(lambda: (_speeds(fleet, ids) < 0.2).all(), 1.0, "swarm stopped after release")
+            await asyncio.sleep(0.1)  # the next frame carries the release
+            placed = loop.commander.target.copy()  # where the hand left the reference
+            at_release = np.array(fleet.snapshot(ids[0]).pos_enu_m)
+            # Let go of on a visible hand: the leader completes the move it was given and stops
+            # there; the followers finish flocking around it and stop too.
+            await fleet.wait_until(lambda: _speeds(fleet, ids)[0] < 0.2, 2.5, "leader stopped after release")
             stopped = fleet.now() - t_release
+            await asyncio.sleep(1.0)
+            rest = np.array(fleet.snapshot(ids[0]).pos_enu_m)
+            assert np.allclose(loop.commander.target, placed)  # the reference stays put while released
+            assert float(np.linalg.norm(rest - placed)) < 0.3, (rest, placed)
+            await fleet.wait_until(lambda: (_speeds(fleet, ids) < 0.2).all(), 8.0, "swarm settled after release")
+            settled = fleet.now() - t_release
             with capsys.disabled():
                 print(f"\n  clutch: engage moved the leader {jump:.3f} m; leader at {moving[0]:.2f} m/s when "
-                      f"released, all < 0.2 m/s {stopped:.2f} s later ({fleet.now() - t0:.0f} s flight)")  # fmt: skip
+                      f"released {np.linalg.norm(placed - at_release):.2f} m short of the reference; leader "
+                      f"< 0.2 m/s {stopped:.2f} s later, {np.linalg.norm(rest - placed):.2f} m from it; all "
+                      f"< 0.2 m/s after {settled:.2f} s ({fleet.now() - t0:.0f} s flight)")  # fmt: skip
             task.cancel()
             await source.stop()
