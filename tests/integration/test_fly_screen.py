@@ -53,10 +53,9 @@ async def test_demo_takes_off_by_itself_and_the_hands_fly_toward_the_first_gate(
             now = np.array(session.fleet.snapshot(leader).pos_enu_m)
             view = app.last_view
             assert view is not None and len(view.vehicles) == 4 and all(v.armed for v in view.vehicles)
-            # Closer to the first gate, horizontally: the hands flew it there (position control with
-            # a clutch is slow: each re-grip starts from a stop).
+            # Closer to the first gate by metres, horizontally: the hands flew it there.
             before, after = np.linalg.norm((gate - start)[:2]), np.linalg.norm((gate - now)[:2])
-            assert after < before - 1.0, (start, now, gate)
+            assert after < before - 4.0, (start, now, gate)
             assert view.tracking.startswith("right") and view.clutch in ("engaged", "released")
             await app.shutdown()
         with capsys.disabled():
