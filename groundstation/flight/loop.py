@@ -14,6 +14,7 @@ import select
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 from scipy.spatial.distance import pdist
@@ -26,24 +27,43 @@ from groundstation.swarm import reynolds, safety
 from groundstation.swarm.leader import DofCommand, LeaderCommander, LeaderConfig
 from groundstation.swarm.spread import SpreadController, mean_spacing_m
 
+T = TypeVar("T")
 DRONE_RADIUS_M = 0.35
 LEASH_M = 3.0  # furthest the leader's reference may run ahead of the leader
+STATS_CAP = 30_000  # per-tick samples kept: 10 minutes at 50 Hz (up to twice that before a trim)
 HOLD_BRAKE_GAIN = 2.0  # held vehicles are commanded -gain x their measured velocity on top of zero
 SPIN_S = 0.004  # the last stretch before a deadline is waited out in select, not on a timer
 # LOCAL_POSITION_NED is asked for at 50 Hz: 25 missing in a row is a cut link, not packet loss.
 POSITION_STALE_S = 0.5
 
 
+class Recent(list[T]):
+    """A list that keeps only its newest ``cap`` to ``2 cap`` items (trimmed in one go, so an
+    append costs O(1) amortised)."""
+
+    def __init__(self, cap: int = STATS_CAP) -> None:
+        super().__init__()
+        self.cap = cap
+
+    def append(self, item: T) -> None:
+        super().append(item)
+        if len(self) > 2 * self.cap:
+            del self[: len(self) - self.cap]
+
+
 @dataclass
 class LoopStats:
+    """Per-tick samples keep the newest 10-20 minutes (:class:`Recent`): an hours-long flight stays
+    bounded in memory, and its report's percentiles are over that stretch."""
+
     ticks: int = 0
-    jitter_s: list[float] = field(default_factory=list)
-    latency_s: list[float] = field(default_factory=list)
-    send_s: list[float] = field(default_factory=list)  # of the latency: handing the setpoints to the link
-    timer_late_s: list[float] = field(default_factory=list)  # the event loop's own timer, for comparison
+    jitter_s: Recent[float] = field(default_factory=lambda: Recent())
+    latency_s: Recent[float] = field(default_factory=lambda: Recent())
+    send_s: Recent[float] = field(default_factory=lambda: Recent())  # of the latency: handing setpoints to the link
+    timer_late_s: Recent[float] = field(default_factory=lambda: Recent())  # the event loop's own timer
     holds: int = 0
     min_separation_m: float = float("inf")
-    spread_samples: list[tuple[float, float]] = field(default_factory=list)  # (commanded, achieved)
+    spread_samples: Recent[tuple[float, float]] = field(default_factory=lambda: Recent())  # (commanded, achieved)
 
 
 class SwarmLoop:

@@ -135,3 +135,16 @@ def test_dense_swarm_separation_matches_the_reference(path: str):
     got, report = safety.apply(pos, vel, cmd, vel, 0.02, limits)
     np.testing.assert_allclose(got, reference.apply(pos, vel, cmd, vel, 0.02, limits), rtol=0, atol=1e-9)
     assert report.separation > len(pos)  # many pairs acted
+
+
+def test_loop_samples_stay_bounded_and_keep_the_newest():
+    from groundstation.flight.loop import LoopStats, Recent
+
+    r: Recent[int] = Recent(cap=100)
+    for i in range(10_000):
+        r.append(i)
+    assert 100 <= len(r) <= 200 and r[-1] == 9999 and r == list(range(10_000 - len(r), 10_000))
+    stats = LoopStats()
+    for i in range(70_000):
+        stats.jitter_s.append(float(i))
+    assert len(stats.jitter_s) <= 60_000 and stats.jitter_s[-1] == 69_999.0
