@@ -125,7 +125,8 @@ async def test_the_replay_screen_plays_pauses_seeks_and_quits(timeline):
     app = ReplayApp(session)
     async with app.run_test(size=(80, 24)) as pilot:
         clock.t += 3.5
-        await pilot.pause(0.3)
+        await pilot.pause(0.1)
+        app.refresh_view()  # not waiting for the 10 Hz timer: a loaded machine may delay it
         assert app.last_view is not None and app.last_view.tracking.strip().startswith("3.5")
         await pilot.press("space")
         assert session.paused

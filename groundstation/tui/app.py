@@ -19,7 +19,7 @@ from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
 from textual.css.query import NoMatches
 from textual.screen import ModalScreen
-from textual.widgets import Footer, Label, Static
+from textual.widgets import Footer, Label
 
 from groundstation.tui.view import FlightView
 
@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from groundstation.calibration.profile import Profile
     from groundstation.calibration.run import CalibrationRun
     from groundstation.calibration.session import SessionSource
-from groundstation.tui.widgets import AlertLog, DofPanel, KillBanner, StatusBar, SwarmPlot, VehicleTable
+from groundstation.tui.widgets import AlertLog, DofPanel, KillBanner, Panel, StatusBar, SwarmPlot, VehicleTable
 
 REFRESH_S = 0.1
 
@@ -119,7 +119,7 @@ class FlightApp(App[None]):
         with Horizontal(id="bottom"):
             yield DofPanel(id="dof")
             yield AlertLog(id="alerts", max_lines=500)
-        yield Static(id="detail")
+        yield Panel(id="detail")
         yield StatusBar(id="status")
         yield Footer()
 
@@ -142,7 +142,7 @@ class FlightApp(App[None]):
         try:
             widgets = [screen.query_one(f"#{name}") for name in ("kill", "top", "side", "vehicles", "dof", "alerts",
                                                                   "status")]  # fmt: skip
-            detail = screen.query_one("#detail", Static)
+            detail = screen.query_one("#detail", Panel)
         except NoMatches:
             return  # not composed yet, or shutting down
         for w in widgets:

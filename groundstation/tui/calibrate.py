@@ -24,7 +24,7 @@ from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
 from textual.screen import Screen
-from textual.widgets import DataTable, Footer, Static
+from textual.widgets import DataTable, Footer
 
 from groundstation.calibration.model import DofModel
 from groundstation.calibration.profile import Profile
@@ -33,6 +33,7 @@ from groundstation.calibration.schedule import DOF_INDEX, Schedule
 from groundstation.hands.recording import Recording
 from groundstation.tui.app import Confirm
 from groundstation.tui.canvas import Bounds, Scene, render, traces
+from groundstation.tui.widgets import Panel
 
 REFRESH_S = 0.1
 DOFS = ("x", "y", "z", "s")
@@ -75,7 +76,7 @@ def view_bounds(schedule: Schedule, axes: tuple[int, int]) -> Bounds:
     return Bounds(-half[0], half[0], -half[1], half[1])
 
 
-class ManeuverPlot(Static):
+class ManeuverPlot(Panel):
     DEFAULT_CSS = "ManeuverPlot { border: round $accent; height: 1fr; width: 1fr; }"
 
     def __init__(self, axes: tuple[int, int], title: str, **kwargs: object) -> None:
@@ -108,7 +109,7 @@ class ManeuverPlot(Static):
         self.update(out)
 
 
-class Instruction(Static):
+class Instruction(Panel):
     DEFAULT_CSS = "Instruction { height: 3; content-align: center middle; text-style: bold; border: round $primary; }"
 
     def show(self, state: RunState) -> None:
@@ -129,7 +130,7 @@ class Instruction(Static):
         self.update(Text(text))  # plain text: the key names in brackets are not markup
 
 
-class ScheduleBar(Static):
+class ScheduleBar(Panel):
     """Progress over the maneuvers: done ones ticked, the current one in brackets."""
 
     DEFAULT_CSS = "ScheduleBar { height: 2; }"
@@ -152,7 +153,7 @@ class ScheduleBar(Static):
         self.update(out)
 
 
-class HandIndicator(Static):
+class HandIndicator(Panel):
     DEFAULT_CSS = "HandIndicator { height: 1; }"
 
     def show(self, state: RunState, source: str) -> None:
@@ -183,7 +184,7 @@ class ResultTable(DataTable[str]):
             self.add_row(DOF_NAMES[d], m.mode, f"{q:5.2f}", f"{m.lag_s:4.2f}", status, feats, key=d)
 
 
-class TracePlot(Static):
+class TracePlot(Panel):
     DEFAULT_CSS = "TracePlot { border: round $accent; height: 1fr; }"
 
     def show_trace(self, dof: str, target: np.ndarray, predicted: np.ndarray, model: DofModel) -> None:

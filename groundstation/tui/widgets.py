@@ -6,13 +6,38 @@ from pathlib import Path
 
 import numpy as np
 from rich.text import Text
-from textual.widgets import DataTable, RichLog, Static
+from textual.widget import Widget
+from textual.widgets import DataTable, RichLog
 
 from groundstation.tui.canvas import Bounds, Scene, render
 from groundstation.tui.view import FlightView
 
 
-class SwarmPlot(Static):
+class Panel(Widget):
+    """One piece of text whose size comes from CSS, not from the text: a new text repaints the
+    widget without a layout pass, and the same text again repaints nothing. The screens refresh
+    ten times a second; most of it does not change between refreshes."""
+
+    def __init__(self, content: str | Text = "", **kwargs: object) -> None:
+        super().__init__(**kwargs)  # type: ignore[arg-type]
+        self._content = Text(content) if isinstance(content, str) else content
+
+    @property
+    def content(self) -> Text:
+        return self._content
+
+    def render(self) -> Text:
+        return self._content
+
+    def update(self, content: str | Text) -> None:
+        text = Text(content) if isinstance(content, str) else content
+        if text == self._content:
+            return
+        self._content = text
+        self.refresh()
+
+
+class SwarmPlot(Panel):
     """Top view (east-north) or side view (north-altitude) of the swarm and the course."""
 
     DEFAULT_CSS = "SwarmPlot { border: round $accent; height: 1fr; }"
@@ -51,28 +76,33 @@ class VehicleTable(DataTable[str]):
     DEFAULT_CSS = "VehicleTable { height: auto; max-height: 12; }"
     COLUMNS = ("id", "role", "mode", "arm", "alt m", "m/s", "bat %", "hb s", "loss", "sp Hz")
 
+    _shown: list[tuple[str, ...]] = []  # noqa: RUF012 - replaced, never mutated
+
     def on_mount(self) -> None:
         self.cursor_type = "row"
         self.add_columns(*self.COLUMNS)
 
     def show(self, view: FlightView) -> None:
-        rows = []
+        rows: list[tuple[str, ...]] = []
         for v in view.vehicles:
             rows.append((str(v.sysid), ("LEAD" if v.role == "leader" else "foll") + (" LOST" if v.lost else ""),
                          v.mode, "yes" if v.armed else "no", f"{v.altitude_m:5.1f}", f"{v.speed_mps:4.1f}",
                          "-" if v.battery_pct is None else f"{v.battery_pct:3.0f}", f"{v.heartbeat_age_s:3.1f}",
                          f"{v.packet_loss:4.0%}", f"{v.setpoint_hz:4.0f}"))  # fmt: skip
-        if self.row_count != len(rows):
+        if self.row_count != len(rows) or [r[0] for r in rows] != [r[0] for r in self._shown]:
             self.clear()
             for r in rows:
                 self.add_row(*r, key=r[0])
+            self._shown = rows
             return
-        for r in rows:
+        for r, old in zip(rows, self._shown, strict=True):
             for c, value in enumerate(r):
-                self.update_cell(r[0], self.ordered_columns[c].key, value)
+                if value != old[c]:  # a changed cell repaints; the others stay
+                    self.update_cell(r[0], self.ordered_columns[c].key, value)
+        self._shown = rows
 
 
-class DofPanel(Static):
+class DofPanel(Panel):
     """Four bars: the commanded DoFs, their mode (P position / V velocity) and the input state."""
 
     DEFAULT_CSS = (
@@ -110,7 +140,7 @@ class AlertLog(RichLog):
             self.write(a)
 
 
-class StatusBar(Static):
+class StatusBar(Panel):
     DEFAULT_CSS = "StatusBar { height: 1; background: $boost; text-wrap: nowrap; text-overflow: ellipsis; }"
 
     def show(self, view: FlightView) -> None:
@@ -121,7 +151,7 @@ class StatusBar(Static):
         self.update("  ".join(parts))
 
 
-class KillBanner(Static):
+class KillBanner(Panel):
     DEFAULT_CSS = "KillBanner { height: 1; background: red; color: white; text-style: bold; display: none; }"
 
     def show(self, view: FlightView) -> None:
