@@ -23,7 +23,7 @@ import numpy as np
 from groundstation.cliutil import OneLineParser
 
 HARD_LANDING_MPS = 3.0  # the default airframe's hard_landing_speed
-TAKEOFF_ATTEMPTS = 3
+STEP_ATTEMPTS = 3  # take-off, land and disarm are tried this often per vehicle
 
 
 async def fly(args: argparse.Namespace) -> dict[str, Any]:
@@ -55,14 +55,8 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             expected = args.sitl or args.drones
             ids = await fleet.wait_for_vehicles(expected, 20)
             altitude = course.start_altitude_m if course else 3.0
-            # On a lossy link a take-off step can fail all its command tries: those vehicles try
-            # again (each step is idempotent: an armed vehicle in the air is not taken off again).
-            failed: dict[int, str] = {}
-            for _ in range(TAKEOFF_ATTEMPTS):
-                took = await fleet.each(lambda s: fleet.enter_external_control(s, altitude), failed or ids)
-                failed = {s: o.error for s, o in took.items() if not o.ok}
-                if not failed:
-                    break
+            took = await _each_again(fleet, lambda s: fleet.enter_external_control(s, altitude), ids)
+            failed = {s: o.error for s, o in took.items() if not o.ok}
             if failed:
                 raise RuntimeError(f"could not take control of {failed}")
             progress = GateProgress(course) if course else None
@@ -118,7 +112,7 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             flight_s = fleet.now() - t_fly
             for s in ids:
                 fleet.stream(s, False)
-            landed = await fleet.each(fleet.land, ids)
+            landed = await _each_again(fleet, fleet.land, ids)
 
             def down() -> bool:
                 watch()  # keep counting contacts while they descend
@@ -127,8 +121,8 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             with contextlib.suppress(TimeoutError):
                 await fleet.wait_until(down, 60, "landed")
             # Landed vehicles still armed (auto-disarm pending) are disarmed by the operator.
-            await fleet.each(fleet.disarm, [s for s in ids if fleet.snapshot(s).armed
-                                            and fleet.snapshot(s).landed_state == "on_ground"])  # fmt: skip
+            await _each_again(fleet, fleet.disarm, [s for s in ids if fleet.snapshot(s).armed
+                                                    and fleet.snapshot(s).landed_state == "on_ground"])  # fmt: skip
             await asyncio.sleep(1.0)
             rates = {s: fleet.vehicles[s].stream.sent for s in ids}
             snaps = {s: fleet.snapshot(s) for s in ids}
@@ -194,6 +188,21 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             "hard_landing": truth["hard_landing"],
         }
     return report
+
+
+async def _each_again(fleet: Any, step: Any, ids: list[int], attempts: int = STEP_ATTEMPTS) -> dict[int, Any]:
+    """``fleet.each(step, ids)``, and again for the vehicles whose step failed: on a lossy link a
+    step can fail all of a command's tries. Every step used here is idempotent (an armed vehicle
+    in the air is not taken off again; a landing vehicle lands; a disarmed one stays so)."""
+    out: dict[int, Any] = {}
+    todo = list(ids)
+    for _ in range(attempts):
+        if not todo:
+            break
+        done = await fleet.each(step, todo)
+        out.update(done)
+        todo = [s for s, o in done.items() if not o.ok]
+    return out
 
 
 def _pct(values: np.ndarray, q: float) -> float | None:
