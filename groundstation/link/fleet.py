@@ -59,6 +59,9 @@ DEFAULT_RATES_HZ = {
 }
 
 
+TLOG_FLUSH_S = 0.5  # the session log reaches the file at least this often
+
+
 @dataclass(frozen=True)
 class FleetConfig:
     connections: tuple[str, ...] = ("udpin:0.0.0.0:14550",)
@@ -149,6 +152,7 @@ class Fleet:
             asyncio.create_task(self._periodic(1.0, self._send_heartbeats)),
             asyncio.create_task(self._periodic(1.0, self._send_timesync)),
             asyncio.create_task(self._periodic(0.2, self._check_lost)),
+            asyncio.create_task(self._periodic(TLOG_FLUSH_S, self._flush_tlog)),
             asyncio.create_task(self._periodic(1.0 / self.config.stream_rate_hz, self._stream, measure=True)),
         ]
         self._send_heartbeats()  # say hello at once: udpout peers learn our address
@@ -312,6 +316,11 @@ class Fleet:
         log.warning("vehicle %d setup: no answer to %d requests", sysid, len(requests))
 
     # ---- periodic tasks -----------------------------------------------------------------
+    def _flush_tlog(self) -> None:
+        """A killed station loses at most this period of its log (not a 64 KiB buffer's worth)."""
+        if self.tlog is not None:
+            self.tlog.flush()
+
     def _send_heartbeats(self) -> None:
         for conn in self.connections:
             hb = conn.mav.heartbeat_encode(MAV_TYPE_GCS, flavours.MAV_AUTOPILOT_INVALID, 0, 0, 4, 3)

@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -81,6 +82,23 @@ async def test_hands_lost_mid_flight_hold_the_swarm_at_once(capsys: pytest.Captu
               f"< 0.2 m/s after {stopped_after:.2f} s, drift {drift.max():.2f} m in the next 1.5 s")  # fmt: skip
 
 
+def _tlog_tail(path) -> tuple[int, int, float]:
+    """(messages, bad records, time of the last record) of a tlog."""
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(path), robust_parsing=True)
+    n = bad = 0
+    last = 0.0
+    while (msg := log.recv_msg()) is not None:
+        if msg.get_type() == "BAD_DATA":
+            bad += 1
+        else:
+            n += 1
+            last = getattr(msg, "_timestamp", last)
+    log.close()
+    return n, bad, last
+
+
 def _observer(sitl, n: int) -> Fleet:
     """A second station on the vehicles' API ports (where each also sends, as PX4 SITL does on 14540+i)."""
     urls = tuple(f"udpin:127.0.0.1:{sitl.api_base_port + k}" for k in range(n))
@@ -94,7 +112,7 @@ async def test_gs_killed_mid_flight_the_failsafes_act_and_a_restart_moves_nothin
         env = {**os.environ, "XDG_DATA_HOME": str(tmp_path)}
         gs = subprocess.Popen([sys.executable, "-m", "groundstation.cli", "fly", "--headless", "--connect",
                                f"udpin:127.0.0.1:{sitl.gcs_port}", "--drones", "2", "--course", "",
-                               "--duration", "120", "--no-tlog"],
+                               "--duration", "120", "--sessions-dir", str(tmp_path / "sessions")],
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)  # fmt: skip
         try:
             async with _observer(sitl, 2) as obs:
@@ -111,6 +129,11 @@ async def test_gs_killed_mid_flight_the_failsafes_act_and_a_restart_moves_nothin
                 gs.send_signal(signal.SIGKILL)
                 gs.wait(timeout=10)
                 t_kill = obs.now()
+                killed_at = time.time()
+                # Its session log survives, readable to within a flush period of the kill.
+                (tlog,) = (tmp_path / "sessions").glob("*.tlog")
+                messages, bad, last = _tlog_tail(tlog)
+                assert bad == 0 and messages > 1000 and killed_at - last < 1.5, (messages, bad, killed_at - last)
                 # The vehicles' own failsafes: PX4 leaves offboard (COM_OF_LOSS_T, then its
                 # failsafe action); ArduPilot stops after GUID_TIMEOUT and holds in GUIDED.
                 await obs.wait_until(lambda: all(obs.snapshot(s).mode != external for s in ids)
@@ -165,4 +188,5 @@ async def test_gs_killed_mid_flight_the_failsafes_act_and_a_restart_moves_nothin
         print(f"\n  {autopilot}: gs killed at {speed_before.max():.2f} m/s; failsafe {reacted_after:.1f} s later, "
               f"then modes {modes}, armed {armed}; the restarted gs found {len(found)} vehicles within "
               f"{gap:.2f} m of where they were, sent 0 setpoints; vehicles moved {moved.max():.2f} m "
-              f"(their own failsafe)")  # fmt: skip
+              f"(their own failsafe); the killed gs's tlog: {messages} messages, 0 bad, the last "
+              f"{killed_at - last:.2f} s before the kill")  # fmt: skip
