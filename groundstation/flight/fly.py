@@ -123,7 +123,13 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             # Landed vehicles still armed (auto-disarm pending) are disarmed by the operator.
             await _each_again(fleet, fleet.disarm, [s for s in ids if fleet.snapshot(s).armed
                                                     and fleet.snapshot(s).landed_state == "on_ground"])  # fmt: skip
-            await asyncio.sleep(1.0)
+            # What the report says at the end comes from heartbeats (1 Hz, some lost on a bad
+            # link): wait for the landed vehicles' telemetry to show them disarmed.
+            with contextlib.suppress(TimeoutError):
+                await fleet.wait_until(lambda: not any(fleet.snapshot(s).armed for s in ids
+                                                       if fleet.snapshot(s).landed_state == "on_ground"),
+                                       10, "disarmed")  # fmt: skip
+            await asyncio.sleep(0.5)
             rates = {s: fleet.vehicles[s].stream.sent for s in ids}
             snaps = {s: fleet.snapshot(s) for s in ids}
             lost_events = {s: sum(1 for a in fleet.alerts if a.sysid == s and "link lost" in a.text) for s in ids}

@@ -54,7 +54,7 @@ def _run(src, pilot, commander, now, seconds: float):
         src.step(now["t"])
         cmd = pilot(now["t"])
         cmds.append(cmd)
-        if cmd is not None:
+        if cmd is not None and not cmd.hold:  # as the control loop: a hold keeps the reference
             commander.update(cmd, 1 / 60)
     return cmds
 
@@ -62,7 +62,8 @@ def _run(src, pilot, commander, now, seconds: float):
 def test_engage_is_bumpless_and_release_holds(pilot_setup):
     src, pilot, clutch, commander, intent, now = pilot_setup
     commander.target = np.array([3.0, -2.0, 0.0])  # the swarm's reference is somewhere else already
-    assert all(c is None for c in _run(src, pilot, commander, now, 1.0))  # released: no command
+    # Released on a visible hand: hold commands (the reference stays), never a motion.
+    assert all(c is not None and c.hold for c in _run(src, pilot, commander, now, 1.0))
     clutch.key_held = True
     _run(src, pilot, commander, now, 1.0)
     assert pilot.engages == 1
@@ -71,8 +72,12 @@ def test_engage_is_bumpless_and_release_holds(pilot_setup):
     _run(src, pilot, commander, now, 1.5)
     assert commander.target[0] == pytest.approx(3.5, abs=0.1)  # the swarm follows the motion, not the pose
     clutch.key_held = False
-    assert all(c is None for c in _run(src, pilot, commander, now, 0.5))
-    assert pilot(now["t"] + 1.0) is None  # stale also means hold
+    placed = commander.target.copy()
+    assert all(c is not None and c.hold for c in _run(src, pilot, commander, now, 0.5))
+    assert np.allclose(commander.target, placed)  # let go of: the reference stays where the hand left it
+    assert pilot(now["t"] + 1.0) is None  # stale: no command at all (the loop's dead-man holds)
+    src.publish(HandFrame(now["t"], None, None))
+    assert pilot(now["t"]) is None  # no hand in view: no command either
 
 
 def test_stale_frames_give_no_command(pilot_setup):

@@ -159,12 +159,13 @@ def test_delay_and_jitter_as_drawn():
             late = {a.msg.time_boot_ms: a.t - rig.sent_at[(s, a.msg.time_boot_ms)] for a in rig.arrivals(s)}
             latency = np.array([late[k] for k in range(n)])
             extra = latency - drawn
-            # Never early; late by scheduling only (generous: a busy machine).
-            assert extra.min() >= 0.0, extra.min()
+            # Never early (the rig stamps a datagram once its sendto returned, which on a busy
+            # machine can be after the proxy got it: 5 ms of slack); late by scheduling only.
+            assert extra.min() >= -0.005, extra.min()
             assert np.median(extra) < 0.05 and extra.max() < 1.0, (np.median(extra), extra.max())
             assert rig.proxy.counters(TO_GS, s).delayed == n
         lat1 = np.array([rig.arrivals(1)[k].t - rig.sent_at[(1, rig.indices(1)[k])] for k in range(n)])
-        assert lat1.min() >= 0.1 and np.median(lat1) < 0.15
+        assert lat1.min() >= 0.095 and np.median(lat1) < 0.15
         drawn2 = np.array([d.delay_s for d in rig.proxy.decisions[(TO_GS, 2)]])
         assert drawn2.min() >= 0.02 and drawn2.max() <= 0.1 and drawn2.std() > 0.015  # +-40 ms uniform: 23 ms
         assert _inversions(rig.indices(2)) > 10  # jitter beyond the 2 ms spacing reorders
