@@ -1,6 +1,6 @@
-"""A short soak (tools/soak.py): four vehicles for two simulated minutes at four times real time.
-Memory must not grow, nothing may stall, the tlog must read back whole. The long run (16 vehicles,
-30 simulated minutes) is the tool's default."""
+"""The soak (tools/soak.py): sixteen vehicles for thirty simulated minutes at eight times real time
+(under four minutes of wall time). Memory must not grow, nothing may stall, the tlog must read
+back whole, nobody may collide."""
 
 from __future__ import annotations
 
@@ -8,20 +8,22 @@ import pytest
 
 from tools.soak import soak
 
-pytestmark = [pytest.mark.integration, pytest.mark.timeout(180)]
+pytestmark = [pytest.mark.integration, pytest.mark.timeout(420)]
 
 
-async def test_a_short_soak_keeps_memory_flat_the_loop_fed_and_the_tlog_whole(tmp_path, capsys):
-    r = await soak(drones=4, minutes=2.0, speed=4.0, sessions_dir=tmp_path, sample_every_s=2.0)
+async def test_thirty_simulated_minutes_of_sixteen_vehicles(tmp_path, capsys):
+    r = await soak(drones=16, minutes=30.0, speed=8.0, sessions_dir=tmp_path, sample_every_s=5.0)
     assert r["ticks"] >= 0.95 * 50 * r["wall_s"] and r["setpoint_rate_hz_min"] >= 45
-    assert r["oldest_position_s"] < 0.5  # no vehicle's position ever went stale
+    # No stall: no tick later than the dead-man's 0.5 s, no vehicle's position ever that old.
+    assert r["jitter_max_ms"] < 500 and r["oldest_position_s"] < 0.5
     assert r["gs_rss_mb"]["growth_pct"] < 10 and r["sitl_rss_mb"]["growth_pct"] < 10
     log = r["tlog"]
-    assert log["bad"] == 0 and log["messages_read"] == log["records_written"] > 10_000
+    assert log["bad"] == 0 and log["messages_read"] == log["records_written"] > 1_000_000
     assert log["span_s"] >= r["wall_s"]
     assert r["sitl_collisions"]["total"] == 0 and r["min_separation_m"] > 1.2
     with capsys.disabled():
-        print(f"\n  soak: {r['wall_s']} s wall ({r['simulated_min']} simulated min), gs RSS "
-              f"{r['gs_rss_mb']['at_20pct']} -> {r['gs_rss_mb']['end']} MB, SITL {r['sitl_rss_mb']['end']} MB, "
-              f"jitter p99 {r['jitter_p99_ms']} ms (max {r['jitter_max_ms']}), tlog {log['messages_read']} "
-              f"messages, 0 bad")  # fmt: skip
+        print(f"\n  soak: {r['drones']} vehicles, {r['simulated_min']} simulated min in {r['wall_s']} s; gs RSS "
+              f"{r['gs_rss_mb']['at_20pct']} -> {r['gs_rss_mb']['end']} MB ({r['gs_rss_mb']['growth_pct']}%), SITL "
+              f"{r['sitl_rss_mb']['at_20pct']} -> {r['sitl_rss_mb']['end']} MB; jitter p99 {r['jitter_p99_ms']} ms, "
+              f"max {r['jitter_max_ms']} ms; oldest position {r['oldest_position_s']} s; tlog "
+              f"{log['messages_read']} of {log['records_written']} records, 0 bad; 0 collisions")  # fmt: skip
