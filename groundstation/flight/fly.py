@@ -28,12 +28,16 @@ HARD_LANDING_MPS = 3.0  # the default airframe's hard_landing_speed
 async def fly(args: argparse.Namespace) -> dict[str, Any]:
     from groundstation.course.course import GateProgress, collision_monitor, gate_frame, load_course
     from groundstation.flight.loop import SwarmLoop
+    from groundstation.flight.operator_flight import check_operator, operator_flight
     from groundstation.flight.pilots import CoursePilot
     from groundstation.flight.sitl_launch import SITL_ORIGIN, launch_sitl
     from groundstation.link.fleet import Fleet, FleetConfig
     from groundstation.swarm.leader import DofCommand
 
     course = load_course(args.course) if args.course else None
+    pilot_kind = getattr(args, "pilot", "auto")
+    if pilot_kind != "auto":
+        check_operator(args)  # before the simulator starts: a bad profile or input costs nothing
     launch = None
     summary_path = None
     t_start = time.monotonic()
@@ -70,8 +74,16 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                     return DofCommand(x=0.4 * math.cos(a), y=0.4 * math.sin(a), t_s=now)
                 return pilot.command(lp.commander.target, lp.commander.spread, now)
 
-            loop = SwarmLoop(fleet, ids, source, course, limits=course_limits(course, fleet, ids))
+            person = None if pilot_kind == "auto" else operator_flight(args, fleet, ids, course, loop_holder)
+            if person is None:
+                loop = SwarmLoop(fleet, ids, source, course, limits=course_limits(course, fleet, ids))
+            else:
+                loop = SwarmLoop(fleet, ids, person.command, course, limits=course_limits(course, fleet, ids),
+                                 leader_config=person.leader_config)  # fmt: skip
             loop_holder.append(loop)
+            if person is not None:
+                person.attach(loop)
+                await person.start()
             t_fly = fleet.now()
             collisions: list[Any] = []
             gate_times: list[float] = []
@@ -107,7 +119,11 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                     return bool(((pos - np.array(last.center_enu_m)) @ through).min() > 3.0)
                 return fleet.now() - t_fly >= (args.duration or 30.0)
 
-            await loop.run(done, timeout_s=args.timeout)
+            try:
+                await loop.run(done, timeout_s=args.timeout)
+            finally:
+                if person is not None:
+                    await person.stop()
             flight_s = fleet.now() - t_fly
             for s in ids:
                 fleet.stream(s, False)
@@ -169,6 +185,7 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                          "jitter_p99_ms": _pct(jitter, 99),
                          "timer_late_p99_ms": _pct(timer_late, 99),
                          "holds": loop.stats.holds},
+                "pilot": {"kind": pilot_kind, **(person.summary() if person is not None else {})},
                 "latency_ms": {"p50": _pct(latency, 50),
                                "p99": _pct(latency, 99),
                                "send_p50": _pct(sending, 50),
@@ -230,7 +247,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--profiles-dir", help="profiles folder")
     p.add_argument("--input", default=None, help="flight screen input: keyboard (default without --profile), "
                    "synthetic[:PRESET] (default with one), replay:FILE, leap, camera")  # fmt: skip
-    p.add_argument("--pilot", choices=["auto"], default="auto", help="headless: who issues the DoF commands")
+    p.add_argument(
+        "--pilot",
+        choices=["auto", "hands", "remote"],
+        default="auto",
+        help=(
+            "headless: who issues the DoF commands: the scripted course pilot (auto), a synthetic operator's hands "
+            "through --profile (hands: --input synthetic[:PRESET] or replay:FILE), a remote-controller model (remote)"
+        ),
+    )
+    p.add_argument("--lag", type=float, help="headless hands/remote: the person's reaction lag (s, default 0.35)")
+    p.add_argument("--noise", type=float, help="headless hands/remote: the person's motor noise (scale, default 1)")
+    p.add_argument("--seed", type=int, default=1, help="headless hands/remote: the person's random seed")
+    p.add_argument("--record-input", type=Path, metavar="FILE",
+                   help="headless hands: write the hand frames as a recording (.jsonl or .jsonl.gz)")  # fmt: skip
     p.add_argument("--duration", type=float, help="headless, no course: fly a pattern this long (s)")
     p.add_argument("--seconds", type=float, default=0.0, help="flight screen: quit by itself after this long")
     p.add_argument("--timeout", type=float, default=240.0, help="headless: give up the course after this long (s)")
@@ -250,13 +280,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.headless:
         if args.report is not None:
             p.error("argument --report: reports come from --headless flights")
+        if args.pilot != "auto" or args.lag is not None or args.noise is not None or args.record_input is not None:
+            p.error("argument --pilot: hands and remote pilots fly --headless (the flight screen takes --input)")
         try:
             return _screen(args, p)
         except ConfigError as exc:
             p.error(str(exc))
+    from groundstation.flight.operator_flight import PilotError, check_operator
+
+    try:
+        check_operator(args)
+    except PilotError as exc:
+        p.error(str(exc))
     try:
         report = asyncio.run(fly(args))
-    except ConfigError as exc:
+    except (ConfigError, PilotError) as exc:
         p.error(str(exc))
     except (RuntimeError, TimeoutError) as exc:
         sys.stderr.write(f"gs fly: error: {exc}\n")

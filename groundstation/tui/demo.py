@@ -5,9 +5,9 @@ renders hand frames (``hands/sources/live_synthetic.py``) that go through the sh
 profile (features, then the profile's mapping, then the leader, the Reynolds followers, the
 safety layer and MAVLink), while the flight screen shows it. The example profile is position
 control: the scripted operator grips, moves its hand toward where the course pilot wants the
-swarm, releases at the edge of its reach and grips again (``flyscreen.RegripOperator``). Any
-flying key takes over with the keyboard. It is ``gs fly --sitl 4 --profile example --input
-synthetic`` with an automatic take-off.
+swarm, releases at the edge of its reach and grips again
+(``groundstation.flight.operators.RegripOperator``). Any flying key takes over with the keyboard.
+It is ``gs fly --sitl 4 --profile example --input synthetic`` with an automatic take-off.
 """
 
 from __future__ import annotations

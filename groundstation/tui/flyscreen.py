@@ -11,7 +11,7 @@ With hands, the operator's profile maps them to DoF commands; any flying key tak
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -21,6 +21,7 @@ import numpy as np
 if TYPE_CHECKING:
     from groundstation.calibration.mapping import ProfileMapper
     from groundstation.course.course import Course
+    from groundstation.flight.operators import RegripOperator
     from groundstation.flight.sitl_launch import SitlLaunch
     from groundstation.hands.clutch import Clutch
     from groundstation.hands.sources.base import HandSource
@@ -30,55 +31,6 @@ if TYPE_CHECKING:
     from groundstation.tui.threaded import SessionThread
 
 INPUTS = "keyboard, synthetic[:PRESET], replay:FILE, leap, camera"
-REACH_M = 1.4  # how far (in swarm metres) the synthetic operator's hand goes from centre before re-gripping
-RETURN_MPS = 2.0  # how fast the released hand comes back to centre (in swarm metres per second)
-SETTLE_S = 0.6  # the hand rests at centre this long before gripping again (longer than the operator's lag)
-
-
-class RegripOperator:
-    """Turns the course pilot's velocity wishes into a hand displacement and clutch presses.
-
-    The example profile is position control, and a hand only reaches so far: the scripted
-    operator flies the course the way a person moves a mouse across a wide screen, gripping
-    (clutch engaged) and moving the hand toward where the course pilot wants the swarm, and at
-    the edge of its reach releasing, bringing the hand back and gripping again; each grip is a
-    bumpless engage.
-    """
-
-    def __init__(self, wish: Callable[[float], np.ndarray], clutch: Clutch) -> None:
-        self.wish = wish  # t -> desired DoF rate (m/s, view frame, spread in m/s)
-        self.clutch = clutch
-        self.hand = np.zeros(4)
-        self.returning = False
-        self._centred_at: float | None = None
-        self._t: float | None = None
-        self.regrips = 0
-
-    def intent(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        dt = 0.0 if self._t is None else min(max(t - self._t, 0.0), 0.1)
-        self._t = t
-        if self.returning:
-            dist = float(np.linalg.norm(self.hand))
-            step = RETURN_MPS * dt
-            self.hand = np.zeros(4) if dist <= step else self.hand * (1 - step / dist)
-            if dist <= step and self._centred_at is None:
-                self._centred_at = t
-            # Grip again only once the hand has visibly settled: the rendered hand lags the
-            # intent by the operator's reaction time, and gripping while it still moves would
-            # take that motion as a command.
-            if self._centred_at is not None and t - self._centred_at >= SETTLE_S:
-                self.returning = False
-                self._centred_at = None
-                self.clutch.key_held = True
-                self.regrips += 1
-            return self.hand.copy(), np.zeros(4)
-        rate = np.asarray(self.wish(t), dtype=float)
-        self.clutch.key_held = True
-        self.hand = self.hand + rate * dt
-        if np.abs(self.hand[:3]).max() > REACH_M or abs(self.hand[3]) > REACH_M / 2:
-            self.clutch.key_held = False
-            self.returning = True
-        return self.hand.copy(), rate
 
 
 @dataclass
@@ -134,39 +86,40 @@ def check_input(spec: str, has_profile: bool) -> str | None:
 
 
 def hand_input(spec: str, fleet: Fleet, course: Course | None, session_of: Callable[[], FlightSession | None],
-               seed: int = 1) -> tuple[HandSource | None, Clutch | None, RegripOperator | None]:  # fmt: skip
-    """The hand source and clutch for ``spec`` (already checked), on the fleet's clock."""
-    from groundstation.hands.clutch import Clutch
-
+               seed: int = 1, modes: Sequence[str] | None = None,
+               ) -> tuple[HandSource | None, Clutch | None, RegripOperator | None]:  # fmt: skip
+    """The hand source and clutch for ``spec`` (already checked), on the fleet's clock.
+    ``modes``: the profile's DoF modes, so that the synthetic operator re-grips only for
+    position-mode DoFs (None: all position, as the example profile)."""
     kind, _, arg = spec.partition(":")
     if kind == "keyboard":
         return None, None, None
-    if kind == "synthetic":
+    if kind in ("synthetic", "replay"):
+        from groundstation.flight.operators import course_wish, replay_hands, synthetic_hands
         from groundstation.flight.pilots import CoursePilot
-        from groundstation.hands.sources.live_synthetic import SyntheticLiveSource
         from groundstation.hands.sources.synthetic import preset
 
-        clutch = Clutch("key")
-        pilot = CoursePilot(course) if course is not None else None
-        gains = np.array([1.2, 1.2, 0.6, 0.6])  # how fast the operator moves the hand (swarm m/s) at full wish
+        if kind == "replay":
+            source, clutch = replay_hands(arg, fleet.now)
+            return source, clutch, None
 
-        def wish(t: float) -> np.ndarray:
+        def seen() -> tuple[np.ndarray, float] | None:
             session = session_of()
             if session is None or not session.flying:
-                return np.zeros(4)
+                return None
             cmd = session.loop.commander
-            if pilot is None:  # no course: a slow circle
-                return np.array([np.cos(0.2 * t), np.sin(0.2 * t), 0.0, 0.0]) * 0.5
-            return pilot.command(cmd.target, cmd.spread, t).vector() * gains
+            return cmd.target, cmd.spread
 
-        operator = RegripOperator(wish, clutch)
-        source = SyntheticLiveSource(preset(arg or "common", rate_hz=60.0), operator.intent, seed=seed,
-                                     clock=fleet.now)  # fmt: skip
-        return source, clutch, operator
-    if kind == "replay":
-        from groundstation.hands.sources.replay import ReplaySource
+        def trailing() -> float | None:
+            session = session_of()
+            if session is None or not session.flying:
+                return None
+            pos = fleet.kinematics([session.loop.leader])[0][0]
+            return None if np.isnan(pos).any() else float(np.linalg.norm(session.loop.commander.target - pos))
 
-        return ReplaySource(arg, loop=True, clock=fleet.now), Clutch("always"), None
+        wish = course_wish(CoursePilot(course) if course is not None else None, seen)
+        return synthetic_hands(preset(arg or "common", rate_hz=60.0), wish, fleet.now, seed, modes, lag_m=trailing)
+    from groundstation.hands.clutch import Clutch
     from groundstation.hands.sources.registry import SOURCES
 
     live = SOURCES[kind](clock=fleet.now)
@@ -215,7 +168,9 @@ def build(opts: ScreenOptions) -> Built:
         """On the session's own loop: the fleet, the hands, the session."""
         await fleet.start()
         ids = await fleet.wait_for_vehicles(expect, 30)
-        source, clutch, _ = hand_input(opts.input, fleet, opts.course, lambda: holder.get("session"), opts.seed)
+        modes = [m.mode for m in opts.mapper.profile.dofs.values()] if opts.mapper is not None else None
+        source, clutch, _ = hand_input(opts.input, fleet, opts.course, lambda: holder.get("session"), opts.seed,
+                                       modes)  # fmt: skip
         tlog = str(fleet.tlog.path) if fleet.tlog is not None else None
         alt = opts.course.start_altitude_m if opts.course is not None else 4.0
         session = FlightSession(fleet, ids, opts.course, opts.mapper if source is not None else None, source, clutch,
