@@ -141,14 +141,15 @@ def operator_flight(args: argparse.Namespace, fleet: Any, ids: Sequence[int], co
     ids = list(ids)
 
     def seen() -> tuple[np.ndarray, float] | None:
-        """Where the person sees the swarm (its centroid) and the spread they commanded."""
+        """Where the person sees the swarm and the spread they commanded. The swarm is steered
+        by its leader and the followers flock around it, so the person watches the leader (aiming
+        the centroid, which trails and swings around the leader, makes them circle a waypoint)."""
         if not loop_holder:
             return None
-        pos, _, lost = fleet.kinematics(ids)
-        pos = pos[~lost]
-        if len(pos) == 0 or np.isnan(pos).any():
+        pos = fleet.kinematics(ids[:1])[0][0]
+        if np.isnan(pos).any():
             return None
-        return pos.mean(axis=0), float(loop_holder[0].commander.spread)
+        return pos, float(loop_holder[0].commander.spread)
 
     wish = course_wish(CoursePilot(course) if course is not None else None, seen)
 
