@@ -18,9 +18,10 @@ the next gate — its *wish* — judged from what they see, and acts on it throu
 
 The person: reaction lag ``lag_s`` (hands: the synthetic subject's own lag; remote: a delay
 line), motor noise (an Ornstein–Uhlenbeck wander on each DoF, ``NOISE_SD`` of full scale at
-``noise`` 1, which for hands also scales the subject's tremor and tracking noise), and a
-learning curve over runs (:class:`Skill`). Stale input means hold: a model whose newest sample
-is older than ``stale_s`` gives no command, and the control loop's dead-man holds the swarm.
+``noise`` 1, which for hands also scales the subject's tremor and tracking noise); a study
+gives a synthetic participant a learning curve over runs (``groundstation.study.spec.SkillSpec``).
+Stale input means hold: a model whose newest sample is older than ``stale_s`` gives no command,
+and the control loop's dead-man holds the swarm.
 """
 
 from __future__ import annotations
@@ -52,29 +53,6 @@ NOISE_TAU_S = 0.6  # its correlation time: a wandering hand or thumb, not white 
 STALE_S = 0.25
 
 Wish = Callable[[float], np.ndarray]  # t -> normalised DoF command [x, y, z, s] in [-1, 1]
-
-
-@dataclass(frozen=True)
-class Skill:
-    """A simulated person's skill: reaction lag and motor noise on their first run, both
-    shrinking by ``learning`` per further run (run k: ``value * (1 - learning) ** (k - 1)``)."""
-
-    lag_s: float = 0.35
-    noise: float = 1.0
-    learning: float = 0.0
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.lag_s <= 2.0:
-            raise ValueError(f"skill lag_s {self.lag_s}: expected 0..2 s")
-        if not 0.0 <= self.noise <= 10.0:
-            raise ValueError(f"skill noise {self.noise}: expected 0..10")
-        if not 0.0 <= self.learning < 1.0:
-            raise ValueError(f"skill learning {self.learning}: expected 0 <= learning < 1")
-
-    def at_run(self, run: int) -> tuple[float, float]:
-        """(lag_s, noise) on the 1-based ``run``."""
-        f = (1.0 - self.learning) ** max(run - 1, 0)
-        return self.lag_s * f, self.noise * f
 
 
 class MotorNoise:

@@ -19,6 +19,8 @@ def _parser() -> OneLineParser:
     run.add_argument("--headless", action="store_true", help="no TUI (the only mode so far)")
     run.add_argument("--trials", type=int, metavar="N", help="stop after N trials (the rest wait for the next run)")
     run.add_argument("--output", type=Path, metavar="DIR", help="the study folder (default: the study file's output)")
+    run.add_argument("--profiles-dir", type=Path, metavar="DIR",
+                     help="the participants' hand profiles; recordings go beside (default: gs's usual)")  # fmt: skip
     order = sub.add_parser("order", help="print the participants' trial orders")
     order.add_argument("study", type=Path, metavar="STUDY.yaml")
     order.add_argument("--participant", metavar="P")
@@ -83,7 +85,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stderr.write(f"gs study: {text}\n")
 
         try:
-            out = run_participant(study, args.participant, max_trials=args.trials, progress=say)
+            out = run_participant(
+                study, args.participant, max_trials=args.trials, progress=say, profiles=args.profiles_dir
+            )
         except KeyboardInterrupt:
             say("interrupted: the current trial is unfinished and runs again next time")
             return 130

@@ -279,12 +279,20 @@ def render(s: Summary, study: Study, stand_ins: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
+FLOWN_BY = {
+    "auto": "the scripted course pilot",
+    "hands": "synthetic operators' hands through their fitted profiles",
+    "remote": "the remote-controller model",
+}
+
+
 def stand_in_notes(results: list[TrialResult], study: Study) -> list[str]:
-    """What flew each condition, when it was not the condition's own input."""
+    """What flew each condition, when it was not the condition's own input (a headless study's
+    trials are all flown by models: ``auto``, ``hands``, ``remote``)."""
     notes = []
     for c in study.conditions:
         flown = sorted({r.flown_by for r in results if r.condition == c.id})
-        others = [f for f in flown if f != c.input]
+        others = [f + (f" ({FLOWN_BY[f]})" if f in FLOWN_BY else "") for f in flown if f != c.input]
         if others:
             notes.append(f"condition {c.id} ({c.input}) was flown by: {', '.join(others)}")
     return notes

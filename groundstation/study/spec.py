@@ -45,9 +45,25 @@ class StudyError(ValueError):
 
 
 @dataclass(frozen=True)
+class SkillSpec:
+    """A synthetic participant's skill (``groundstation.flight.operators.Skill``): reaction lag
+    and motor noise on their first run, both shrinking by ``learning`` per further run."""
+
+    lag_s: float = 0.35
+    noise: float = 1.0
+    learning: float = 0.0
+
+    def at_run(self, run: int) -> tuple[float, float]:
+        f = (1.0 - self.learning) ** max(run - 1, 0)
+        return self.lag_s * f, self.noise * f
+
+
+@dataclass(frozen=True)
 class Participant:
     id: str
     profile: str  # the hand profile name for hand conditions (default: the participant id)
+    synthetic: str | None = None  # a synthetic operator's strategy (a preset of hands.sources.synthetic)
+    skill: SkillSpec = SkillSpec()
 
 
 @dataclass(frozen=True)
@@ -136,24 +152,49 @@ def _participants(v: Any) -> tuple[Participant, ...]:
     out: list[Participant] = []
     for k, item in enumerate(v):
         key = f"participants[{k}]"
+        synthetic, skill = None, SkillSpec()
         if isinstance(item, str | int) and not isinstance(item, bool):
             pid, profile = str(item), str(item)
         elif isinstance(item, dict):
-            _known_keys(item, {"id", "profile"}, f"{key}.")
+            _known_keys(item, {"id", "profile", "synthetic", "skill"}, f"{key}.")
             if "id" not in item:
                 raise _Bad(f"{key}.id: missing")
             pid = str(item["id"])
             profile = str(item.get("profile", pid))
             if not ID_RE.match(profile):
                 raise _Bad(f"{key}.profile: expected a profile name (letters, digits, '-', '_', '.'), got {profile!r}")
+            synthetic = _synthetic(item.get("synthetic"), f"{key}.synthetic")
+            skill = _skill(item.get("skill"), f"{key}.skill")
         else:
             raise _Bad(f"{key}: expected an id or a mapping with id, got {item!r}")
         if not ID_RE.match(pid):
             raise _Bad(f"{key}: expected an id of letters, digits, '-', '_' or '.', got {pid!r}")
         if any(p.id == pid for p in out):
             raise _Bad(f"{key}: participant {pid!r} listed twice")
-        out.append(Participant(pid, profile))
+        out.append(Participant(pid, profile, synthetic, skill))
     return tuple(out)
+
+
+def _synthetic(v: Any, key: str) -> str | None:
+    if v is None:
+        return None
+    from groundstation.hands.sources.synthetic import PRESETS
+
+    if not isinstance(v, str) or v not in PRESETS:
+        raise _Bad(f"{key}: expected a synthetic strategy, one of {', '.join(PRESETS)}, got {v!r}")
+    return v
+
+
+def _skill(v: Any, key: str) -> SkillSpec:
+    if v is None:
+        return SkillSpec()
+    if not isinstance(v, dict):
+        raise _Bad(f"{key}: expected a mapping with lag_s, noise and learning")
+    _known_keys(v, {"lag_s", "noise", "learning"}, f"{key}.")
+    d = SkillSpec()
+    learning = _float(v.get("learning", d.learning), f"{key}.learning", 0.0, 0.95)
+    return SkillSpec(_float(v.get("lag_s", d.lag_s), f"{key}.lag_s", 0.0, 2.0),
+                     _float(v.get("noise", d.noise), f"{key}.noise", 0.0, 10.0), learning)  # fmt: skip
 
 
 def _conditions(v: Any) -> tuple[Condition, ...]:

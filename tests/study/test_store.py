@@ -12,6 +12,7 @@ from typing import Any
 import pytest
 
 import groundstation.flight.fly as fly_module
+import groundstation.flight.operator_flight as operator_flight_module
 from groundstation.study.order import trial_order
 from groundstation.study.run import fly_args, run_participant
 from groundstation.study.spec import StudyError, load_study
@@ -107,7 +108,9 @@ def test_interrupted_run_resumes_at_that_trial_and_keeps_earlier_ones(tmp_path: 
     assert sorted(p.name for p in aborted.iterdir()) == ["20260101-120000-session.tlog", "trial.json"]
     meta = folder.trial_meta("P02", order[2])
     assert meta["tlog"] == f"participants/P02/trials/{order[2].name}/20260101-120000-session.tlog"
-    assert meta["input_recording"] is None and meta["flown_by"] == "auto"
+    # P02 is a person: the auto pilot stands in for their hands, the remote model flies the gamepad
+    expected = {"hand": "auto", "gamepad": "remote"}[s.condition(order[2].condition).input]
+    assert meta["input_recording"] is None and meta["flown_by"] == expected
     assert meta["input"] == s.condition(order[2].condition).input and meta["finished"] is not None
     # nothing left to fly
     third = FakeFlight()
@@ -120,7 +123,8 @@ def test_max_trials_and_the_flight_arguments(tmp_path: Path):
     out = run_participant(s, "P01", fake, max_trials=1)
     assert len(out.flown) == 1 and len(out.remaining) == 3
     a = fake.calls[0]
-    assert (a.sitl, a.pilot, a.course, a.autopilot, a.headless, a.no_tlog) == (4, "auto", "gates4", "px4", True, False)
+    pilot = {"H": "auto", "R": "remote"}[out.flown[0].condition]  # P01 is a person: auto stands in for hands
+    assert (a.sitl, a.pilot, a.course, a.autopilot, a.headless, a.no_tlog) == (4, pilot, "gates4", "px4", True, False)
     assert a.sessions_dir == StudyFolder(s.output).trial_dir("P01", out.flown[0])
     assert (s.output / "study.yaml").read_text() == STUDY_YAML  # the folder keeps its study file
 
@@ -132,7 +136,12 @@ def test_flight_arguments_cover_everything_fly_reads(tmp_path: Path):
     body = src[src.index("async def fly(") : src.index("\ndef _pct")]
     used = set(re.findall(r"\bargs\.([a-z_]+)", body))
     assert used >= {"sitl", "course", "sessions_dir"}
-    assert used <= set(vars(fly_args(_study(tmp_path), tmp_path)))
+    # and what the hands and remote pilots read from the same arguments
+    person = Path(operator_flight_module.__file__).read_text()
+    used_person = set(re.findall(r"\bargs\.([a-z_]+)|(?:_get|getattr)\(args, \"([a-z_]+)\"", person))
+    used_person = {a or b for a, b in used_person}
+    assert used_person >= {"pilot", "profile", "lag", "noise", "seed", "input"}
+    assert used | used_person <= set(vars(fly_args(_study(tmp_path), tmp_path)))
 
 
 def test_changed_order_is_refused(tmp_path: Path):
