@@ -31,3 +31,39 @@ def test_flight_screen_options_are_checked_first(argv, expected, capsys, tmp_pat
     err = capsys.readouterr().err
     assert exit_.value.code == 2
     assert len(err.strip().splitlines()) == 1 and err.startswith("gs fly: error: ") and expected in err, err
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["--pilot", "hands"], "argument --pilot hands: needs an operator profile (--profile NAME)"),
+        (["--pilot", "hands", "--profile", "example", "--input", "keyboard"],
+         "--pilot hands flies synthetic[:PRESET] or replay:FILE, got 'keyboard'"),
+        (["--pilot", "hands", "--profile", "example", "--input", "synthetic:nobody"], "unknown subject"),
+        (["--pilot", "hands", "--profile", "example", "--input", "replay:/no/such.jsonl"], "/no/such.jsonl"),
+        (["--pilot", "hands", "--profile", "nobody"], "profile 'nobody'"),
+        (["--pilot", "hands", "--profile", "example", "--record-input", "exists.jsonl"], "exists (use --force"),
+        (["--pilot", "remote", "--profile", "example"], "argument --profile: the remote model needs none"),
+        (["--pilot", "remote", "--lag", "5"], "argument --lag: expected 0..2 s, got 5"),
+        (["--pilot", "remote", "--noise", "-1"], "argument --noise: expected 0..10, got -1"),
+        (["--lag", "0.3"], "argument --lag: only for --pilot hands or remote"),
+        (["--pilot", "joystick"], "argument --pilot: invalid choice"),
+    ],
+)  # fmt: skip
+def test_headless_pilot_options_are_checked_first(argv, expected, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "exists.jsonl").write_text("")
+    started = []
+    monkeypatch.setattr("groundstation.flight.sitl_launch.launch_sitl", lambda *a, **k: started.append(a))
+    with pytest.raises(SystemExit) as exit_:
+        main(["fly", "--headless", "--sitl", "2", *argv])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and not started  # refused before any simulator starts
+    assert len(err.strip().splitlines()) == 1 and err.startswith("gs fly: error: ") and expected in err, err
+
+
+def test_hands_and_remote_pilots_are_headless_only(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["fly", "--sitl", "2", "--pilot", "remote"])
+    err = capsys.readouterr().err
+    assert exit_.value.code == 2 and "hands and remote pilots fly --headless" in err and len(err.splitlines()) == 1

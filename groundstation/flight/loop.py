@@ -107,6 +107,9 @@ class SwarmLoop:
         pos, vel, lost = self._positions()
         if np.isnan(pos).any():
             return
+        if lost.all():  # no vehicle to command (their own link-loss failsafes act); wait for one back
+            self.stats.holds += 1
+            return
         sample = self.source(now)
         age = now - sample.t_s if sample is not None else float("inf")
         leader_ok = not lost[0]

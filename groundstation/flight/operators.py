@@ -47,6 +47,8 @@ SETTLE_S = 0.6  # the hand rests at centre this long before gripping again (long
 FOLLOW_M = 1.0  # the hand waits while the swarm trails its reference by more than this
 CAUGHT_UP_M = 0.3  # at the edge of reach, let go once the swarm trails by no more than this
 CATCH_UP_S = 3.0  # or after this long
+PUSH_GAIN = 0.6  # velocity DoFs: how fast a person pushes harder while the wish persists (1/s)
+PUSH_TAU_S = 3.0  # and how fast that extra push fades
 HAND_GAINS = np.array([1.2, 1.2, 0.6, 0.6])  # swarm m/s of hand motion at a full wish (x, y, z, spread)
 NOISE_SD = 0.06  # motor noise, fraction of full scale, at noise 1
 NOISE_TAU_S = 0.6  # its correlation time: a wandering hand or thumb, not white noise
@@ -125,6 +127,11 @@ class RegripOperator:
     operator does as a person watching the swarm would: the hand waits while the swarm trails
     by more than ``FOLLOW_M``, and at the edge of reach it keeps gripping until the swarm has
     caught up to within ``CAUGHT_UP_M`` (at most ``CATCH_UP_S``) before letting go.
+
+    On velocity DoFs a small steady rate sits inside the profile's neutral zone, which the
+    mapping slowly re-centres on (drift is not motion), so it would fade to nothing. A person
+    whose swarm does not move pushes harder: the hand's rate is the wish plus a leaky integral
+    of it (gain ``PUSH_GAIN``, fading with ``PUSH_TAU_S``).
     """
 
     def __init__(self, wish: Callable[[float], np.ndarray], clutch: Clutch,
@@ -135,6 +142,7 @@ class RegripOperator:
         self.position = np.asarray(position, dtype=bool)
         self.lag_m = lag_m
         self._at_reach: float | None = None
+        self.push = np.zeros(4)
         self.reach = np.array([REACH_M, REACH_M, REACH_M, REACH_M / 2])
         self.hand = np.zeros(4)
         self.returning = False
@@ -161,6 +169,9 @@ class RegripOperator:
                 self.regrips += 1
             return self.hand.copy(), np.zeros(4)
         rate = np.asarray(self.wish(t), dtype=float)
+        velocity = ~self.position
+        self.push = self.push * np.exp(-dt / PUSH_TAU_S) + np.where(velocity, rate, 0.0) * PUSH_GAIN * dt
+        rate = rate + np.where(velocity, self.push, 0.0)
         self.clutch.key_held = True
         trailing = self.lag_m() if self.lag_m is not None else None
         if self._at_reach is not None:  # at the edge of reach, gripping, waiting for the swarm
@@ -168,6 +179,7 @@ class RegripOperator:
                 self._at_reach = None
                 self.clutch.key_held = False
                 self.returning = True
+                self.push[:] = 0.0
             return self.hand.copy(), np.where(self.position, 0.0, rate)
         if trailing is None or trailing <= FOLLOW_M:
             self.hand = self.hand + np.where(self.position, rate, 0.0) * dt
@@ -175,6 +187,7 @@ class RegripOperator:
             if self.lag_m is None:
                 self.clutch.key_held = False
                 self.returning = True
+                self.push[:] = 0.0
             else:
                 self._at_reach = t
         return self.hand.copy(), rate
