@@ -33,7 +33,9 @@ from pathlib import Path
 
 import yaml
 
-# name, strategy, lag on run 1 (s), motor noise on run 1, learning per run
+# name, strategy, lag on run 1 (s), motor noise on run 1, learning per run. The first three control x and y by
+# velocity; S4 and S5 by position, which is much slower here (each re-grip holds the swarm: a synthetic `common`
+# operator passed 3 of the 4 gates in 184 s), so they only fly with --participants 4 or 5.
 PARTICIPANTS = (
     ("S1", "rotation-velocity", 0.45, 1.5, 0.10),
     ("S2", "right-velocity", 0.35, 1.0, 0.08),
