@@ -166,7 +166,11 @@ class _LostFleet:
     """Every vehicle's link lost: last known positions, nothing fresh."""
 
     def __init__(self) -> None:
+        from types import SimpleNamespace
+
         self.sent = 0
+        state = SimpleNamespace(flavour="px4", mode="OFFBOARD", armed=True, local_t=-10.0)
+        self.vehicles = {s: SimpleNamespace(state=state) for s in (1, 2, 3)}
 
     def kinematics(self, ids: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n = len(ids)
