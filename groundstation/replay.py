@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from collections import Counter, defaultdict
 from collections.abc import Sequence
@@ -38,17 +37,11 @@ class LogSummary:
 
 
 def summarise(path: Path) -> LogSummary:
-    os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink import mavutil
-
     from groundstation.link import flavours
+    from groundstation.link.tlog import read_messages
 
     out = LogSummary(path)
-    log = mavutil.mavlink_connection(str(path), robust_parsing=True)
-    while True:
-        msg = log.recv_msg()
-        if msg is None:
-            break
+    for msg in read_messages(path):
         if msg.get_type() == "BAD_DATA":
             out.bad += 1
             continue

@@ -128,7 +128,17 @@ class FixedRun:
 
 
 async def _settle(pilot) -> None:
-    await pilot.pause(0.4)  # a few 10 Hz refreshes
+    """Until the screen shows its scene, whatever the machine's load: the session is up, a view
+    has been drawn from it, and the screen has had time to paint it."""
+    app = pilot.app
+    for _ in range(100):
+        if getattr(app, "session", True) is not None:
+            break
+        await pilot.pause(0.05)
+    if hasattr(app, "refresh_view"):
+        app.refresh_view()
+    await pilot.pause(0.3)
+    await pilot.wait_for_scheduled_animations()
 
 
 @pytest.mark.parametrize("size", SIZES, ids=lambda s: f"{s[0]}x{s[1]}")

@@ -19,7 +19,6 @@ import argparse
 import asyncio
 import json
 import math
-import os
 import sys
 import tempfile
 import time
@@ -41,27 +40,19 @@ def rss_mb(pid: int | None = None) -> float:
 
 def read_tlog(path: Path) -> tuple[int, int, float]:
     """(messages, bad records, time span in s) of a tlog."""
-    os.environ.setdefault("MAVLINK20", "1")
-    from pymavlink import mavutil
+    from groundstation.link.tlog import read_messages
 
-    log = mavutil.mavlink_connection(str(path), robust_parsing=True)
     n = bad = 0
     first = last = None
-    try:
-        while True:
-            msg = log.recv_msg()
-            if msg is None:
-                break
-            if msg.get_type() == "BAD_DATA":
-                bad += 1
-                continue
-            n += 1
-            t = getattr(msg, "_timestamp", None)
-            if t is not None:
-                first = t if first is None else first
-                last = t
-    finally:
-        log.close()
+    for msg in read_messages(path):
+        if msg.get_type() == "BAD_DATA":
+            bad += 1
+            continue
+        n += 1
+        t = getattr(msg, "_timestamp", None)
+        if t is not None:
+            first = t if first is None else first
+            last = t
     return n, bad, (last - first) if first is not None and last is not None else 0.0
 
 

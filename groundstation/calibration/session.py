@@ -59,12 +59,15 @@ class LiveSessionSource:
         self.name = source.name
 
     def session_frames(self, schedule: Schedule) -> Iterator[HandFrame]:
-        if self.source.running:  # already running for someone else (a flight session): only listen
-            yield from self._tap(schedule)
-            return
         samples: queue.Queue[object] = queue.Queue()
-        loop = asyncio.new_event_loop()
         self.source.listeners.append(samples.put)
+        if self.source.running:  # already running for someone else (a flight session): only listen
+            try:
+                yield from self._receive(samples, schedule)
+            finally:
+                self.source.listeners.remove(samples.put)
+            return
+        loop = asyncio.new_event_loop()
 
         def runner() -> None:
             asyncio.set_event_loop(loop)
@@ -77,17 +80,8 @@ class LiveSessionSource:
 
         thread = threading.Thread(target=runner, name=f"{self.name}-session", daemon=True)
         thread.start()
-        t0 = time.monotonic() - schedule.start_s
         try:
-            while time.monotonic() - t0 < schedule.duration_s:
-                try:
-                    sample = samples.get(timeout=0.1)
-                except queue.Empty:
-                    continue
-                if isinstance(sample, Exception):
-                    raise RuntimeError(f"input {self.name}: {sample}") from sample
-                if isinstance(sample, HandFrame) and schedule.start_s <= sample.t_s - t0 < schedule.duration_s:
-                    yield HandFrame(sample.t_s - t0, sample.right, sample.left)
+            yield from self._receive(samples, schedule)
         finally:
             self.source.listeners.remove(samples.put)
             if loop.is_running():
@@ -95,22 +89,20 @@ class LiveSessionSource:
                 loop.call_soon_threadsafe(loop.stop)
             thread.join(timeout=3.0)
 
-    def _tap(self, schedule: Schedule) -> Iterator[HandFrame]:
-        samples: queue.Queue[object] = queue.Queue()
-        self.source.listeners.append(samples.put)
+    def _receive(self, samples: queue.Queue[object], schedule: Schedule) -> Iterator[HandFrame]:
+        """The source's frames while ``schedule`` is shown, re-stamped on the session clock."""
         t0 = time.monotonic() - schedule.start_s
         offset = time.monotonic() - self.source.clock()  # the source's clock to this thread's
-        try:
-            while time.monotonic() - t0 < schedule.duration_s:
-                try:
-                    sample = samples.get(timeout=0.1)
-                except queue.Empty:
-                    continue
-                t = sample.t_s + offset - t0 if isinstance(sample, HandFrame) else -1.0
-                if isinstance(sample, HandFrame) and schedule.start_s <= t < schedule.duration_s:
-                    yield HandFrame(t, sample.right, sample.left)
-        finally:
-            self.source.listeners.remove(samples.put)
+        while time.monotonic() - t0 < schedule.duration_s:
+            try:
+                sample = samples.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if isinstance(sample, Exception):
+                raise RuntimeError(f"input {self.name}: {sample}") from sample
+            t = sample.t_s + offset - t0 if isinstance(sample, HandFrame) else -1.0
+            if isinstance(sample, HandFrame) and schedule.start_s <= t < schedule.duration_s:
+                yield HandFrame(t, sample.right, sample.left)
 
 
 class SessionCancelled(Exception):

@@ -26,7 +26,6 @@ and the control loop's dead-man holds the swarm.
 
 from __future__ import annotations
 
-import asyncio
 import bisect
 import time
 from collections.abc import Callable, Sequence
@@ -290,15 +289,7 @@ class RemoteControllerModel(TaskSource):
         return cmd
 
     async def _run(self) -> None:
-        period = 1.0 / self.params.rate_hz
-        t0 = self.clock()
-        k = 0
-        while self.running:
-            k += 1
-            delay = t0 + k * period - self.clock()
-            if delay > 0:
-                await asyncio.sleep(delay)
-            self.step(self.clock())
+        await self._step_at(self.params.rate_hz, self.step)
 
 
 def fresh_commands(source: Source, stale_s: float = STALE_S) -> Callable[[float], DofCommand | None]:

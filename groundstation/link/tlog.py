@@ -11,7 +11,9 @@ from __future__ import annotations
 import os
 import struct
 import time
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 _STAMP = struct.Struct(">Q")
 
@@ -51,3 +53,17 @@ class TlogWriter:
     def close(self) -> None:
         if not self._fh.closed:
             self._fh.close()
+
+
+def read_messages(path: Path | str) -> Iterator[Any]:
+    """Every record of a tlog as pymavlink parses it, in order, with its ``_timestamp`` (Unix s);
+    a record it cannot parse comes as a ``BAD_DATA`` message."""
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink import mavutil
+
+    log = mavutil.mavlink_connection(str(path), robust_parsing=True)
+    try:
+        while (msg := log.recv_msg()) is not None:
+            yield msg
+    finally:
+        log.close()

@@ -12,7 +12,6 @@ next vehicle, ``ctrl+q`` quit. Nothing is ever sent to a vehicle.
 from __future__ import annotations
 
 import bisect
-import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -21,12 +20,12 @@ from typing import Any, ClassVar
 import numpy as np
 from textual.binding import Binding, BindingType
 
-from groundstation.course.course import Course, gate_frame
+from groundstation.course.course import Course
 from groundstation.link import flavours
 from groundstation.link.frames import Geodetic, LocalFrame
 from groundstation.link.telemetry import VehicleState
 from groundstation.tui.app import FlightApp
-from groundstation.tui.view import FlightView, VehicleRow
+from groundstation.tui.view import FlightView, VehicleRow, course_shapes
 
 MAV_TYPE_GCS = 6
 SEEK_S = 10.0
@@ -43,29 +42,19 @@ class Timeline:
     """Every message of a tlog with its time (seconds since the log's first record)."""
 
     def __init__(self, path: Path) -> None:
-        os.environ.setdefault("MAVLINK20", "1")
-        from pymavlink import mavutil
+        from groundstation.link.tlog import read_messages
 
         self.path = path
         self.times: list[float] = []
         self.messages: list[Any] = []
         self.bad = 0
-        log = mavutil.mavlink_connection(str(path), robust_parsing=True)
-        try:
-            while True:
-                msg = log.recv_msg()
-                if msg is None:
-                    break
-                if msg.get_type() == "BAD_DATA":
-                    self.bad += 1
-                    continue
-                t = getattr(msg, "_timestamp", None)
-                if t is None:
-                    continue
+        for msg in read_messages(path):
+            t = getattr(msg, "_timestamp", None)
+            if msg.get_type() == "BAD_DATA":
+                self.bad += 1
+            elif t is not None:
                 self.times.append(float(t))
                 self.messages.append(msg)
-        finally:
-            log.close()
         if not self.messages:
             raise TlogError(f"{path}: no MAVLink messages found (not a tlog?)")
         t0 = self.times[0]
@@ -83,6 +72,7 @@ class ReplaySession:
                  clock: Callable[[], float] = time.monotonic) -> None:  # fmt: skip
         self.timeline = timeline
         self.course = course
+        self._shapes = course_shapes(course)
         self.clock = clock
         self.speed = 1.0
         self.paused = False
@@ -211,22 +201,8 @@ class ReplaySession:
         state = "PAUSED" if self.paused else f"{self.speed:g}x"
         return FlightView(t_s=t, vehicles=rows, source="replay", dof_modes=("-", "-", "-", "-"),
                           tracking=f"{t:6.1f} / {self.timeline.duration_s:.1f} s  {state}",
-                          tlog=str(self.timeline.path), alerts=alerts, gates=self._gates(),
-                          spheres=self._spheres())  # fmt: skip
-
-    def _gates(self) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
-        if self.course is None:
-            return []
-        out = []
-        for g in self.course.gates:
-            across, _ = gate_frame(g)
-            c = np.array(g.center_enu_m)
-            half = across * g.width_m / 2
-            out.append((tuple(c - half), tuple(c + half)))
-        return out
-
-    def _spheres(self) -> list[tuple[float, float, float, float]]:
-        return [] if self.course is None else [(*s.center_enu_m, s.radius_m) for s in self.course.world.spheres]
+                          tlog=str(self.timeline.path), alerts=alerts, gates=self._shapes[0],
+                          spheres=self._shapes[1])  # fmt: skip
 
     # ------------------------------------------------------------------ the flight actions: none
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from groundstation.calibration.mapping import ProfileMapper
 from groundstation.calibration.profile import Profile
-from groundstation.course.course import Course, gate_frame
+from groundstation.course.course import Course
 from groundstation.flight.hand_pilot import HandPilot
 from groundstation.flight.kill import KillSwitch, confirmed_kill
 from groundstation.flight.loop import SwarmLoop
@@ -25,7 +25,7 @@ from groundstation.hands.sources.base import HandSource
 from groundstation.link.fleet import Fleet
 from groundstation.swarm.leader import DofCommand, LeaderCommander, LeaderConfig
 from groundstation.tui.keyboard import KEYS, KeyboardPilot
-from groundstation.tui.view import FlightView, VehicleRow
+from groundstation.tui.view import FlightView, VehicleRow, course_shapes
 
 if TYPE_CHECKING:
     from groundstation.calibration.session import SessionSource
@@ -47,6 +47,7 @@ class FlightSession:
         self.fleet = fleet
         self.sysids = list(sysids)
         self.course = course
+        self._shapes = course_shapes(course)
         self.mapper = mapper
         self.hand_source = hand_source
         self.keyboard = KeyboardPilot()
@@ -267,7 +268,7 @@ class FlightSession:
             dof_modes=modes, source=self.source, tracking=tracking, confidence=conf, clutch=clutch,  # type: ignore[arg-type]
             held=self.held, loop_rate_hz=loop_rate, jitter_p99_ms=_pct(stats.jitter_s, 99),
             latency_p99_ms=_pct(stats.latency_s, 99), tlog=self.tlog, kill_warning=self.kill_switch.warning(now),
-            alerts=alerts, gates=self._gates(), spheres=self._spheres(),
+            alerts=alerts, gates=self._shapes[0], spheres=self._shapes[1],
         )  # fmt: skip
 
     def _setpoint_rates(self, now: float) -> dict[int, float]:
@@ -278,19 +279,3 @@ class FlightSession:
         if last_t is None or now <= last_t:
             return {}
         return {s: (n - last.get(s, n)) / (now - last_t) for s, n in sent.items()}
-
-    def _gates(self) -> list[tuple[tuple[float, float, float], tuple[float, float, float]]]:
-        if self.course is None:
-            return []
-        out = []
-        for g in self.course.gates:
-            across, _ = gate_frame(g)
-            c = np.array(g.center_enu_m)
-            half = across * g.width_m / 2
-            out.append((tuple(c - half), tuple(c + half)))
-        return out
-
-    def _spheres(self) -> list[tuple[float, float, float, float]]:
-        if self.course is None:
-            return []
-        return [(*s.center_enu_m, s.radius_m) for s in self.course.world.spheres]

@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from groundstation.course.course import Course
 
 
 @dataclass(frozen=True)
@@ -54,3 +58,24 @@ class FlightView:
 
     def velocities(self) -> np.ndarray:
         return np.array([v.vel_enu_mps for v in self.vehicles]).reshape(-1, 3)
+
+
+Segment = tuple[tuple[float, float, float], tuple[float, float, float]]
+Sphere = tuple[float, float, float, float]
+
+
+def course_shapes(course: Course | None) -> tuple[list[Segment], list[Sphere]]:
+    """What the views draw of a course: each gate as the segment across its opening, and the
+    world's spheres as (e, n, u, radius)."""
+    if course is None:
+        return [], []
+    from groundstation.course.course import gate_frame
+
+    gates = []
+    for g in course.gates:
+        across, _ = gate_frame(g)
+        c = np.array(g.center_enu_m)
+        half = across * g.width_m / 2
+        a, b = c - half, c + half
+        gates.append(((float(a[0]), float(a[1]), float(a[2])), (float(b[0]), float(b[1]), float(b[2]))))
+    return gates, [(*s.center_enu_m, s.radius_m) for s in course.world.spheres]

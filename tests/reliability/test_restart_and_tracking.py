@@ -84,18 +84,16 @@ async def test_hands_lost_mid_flight_hold_the_swarm_at_once(capsys: pytest.Captu
 
 def _tlog_tail(path) -> tuple[int, int, float]:
     """(messages, bad records, time of the last record) of a tlog."""
-    from pymavlink import mavutil
+    from groundstation.link.tlog import read_messages
 
-    log = mavutil.mavlink_connection(str(path), robust_parsing=True)
     n = bad = 0
     last = 0.0
-    while (msg := log.recv_msg()) is not None:
+    for msg in read_messages(path):
         if msg.get_type() == "BAD_DATA":
             bad += 1
         else:
             n += 1
             last = getattr(msg, "_timestamp", last)
-    log.close()
     return n, bad, last
 
 

@@ -109,6 +109,18 @@ class TaskSource(Source):
     @abstractmethod
     async def _run(self) -> None: ...
 
+    async def _step_at(self, rate_hz: float, step: Callable[[float], object]) -> None:
+        """Call ``step(now)`` on absolute deadlines at ``rate_hz`` (no drift) while running."""
+        period = 1.0 / rate_hz
+        t0 = self.clock()
+        k = 0
+        while self.running:
+            k += 1
+            delay = t0 + k * period - self.clock()
+            if delay > 0:
+                await asyncio.sleep(delay)
+            step(self.clock())
+
 
 class HandSource(Source):
     """A source of hand frames, with an optional One-Euro filter on the raw geometry."""

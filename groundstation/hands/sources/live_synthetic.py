@@ -8,7 +8,6 @@ through the same profile and flight pipeline as a real tracker's.
 
 from __future__ import annotations
 
-import asyncio
 import bisect
 import time
 from collections.abc import Callable
@@ -62,12 +61,4 @@ class SyntheticLiveSource(HandSource, TaskSource):
         self.publish(track.frame(0))
 
     async def _run(self) -> None:
-        period = 1.0 / self.subject.rate_hz
-        t0 = self.clock()
-        k = 0
-        while self.running:
-            k += 1
-            delay = t0 + k * period - self.clock()
-            if delay > 0:
-                await asyncio.sleep(delay)
-            self.step(self.clock())
+        await self._step_at(self.subject.rate_hz, self.step)
