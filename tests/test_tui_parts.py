@@ -60,3 +60,11 @@ def test_every_flying_key_maps_to_one_dof(key: str):
     k = KeyboardPilot()
     k.press(key, 0.0)
     assert np.count_nonzero(k(0.1).vector()) == 1
+
+
+def test_a_view_without_vehicles_draws_the_course_alone():
+    """A replay before its first position, or a fleet not yet discovered: no vehicle, no error."""
+    scene = Scene(np.zeros((0, 2)), np.zeros((0, 2)), leader=0, segments=[((0.0, 5.0), (4.0, 5.0))])
+    rows = render(scene, Bounds(-10, 10, -10, 10), 40, 10)
+    text = "".join(r.plain for r in rows)
+    assert "#" in text and "@" not in text and "o" not in text

@@ -103,7 +103,9 @@ def render(scene: Scene, bounds: Bounds, width: int, height: int) -> list[Text]:
             ang = 2 * math.pi * k / 48
             put(bounds.cell(u + r * math.cos(ang), v + r * math.sin(ang), width, height), "O", "red")
     lost = list(scene.lost) + [False] * (len(scene.vehicles) - len(scene.lost))
-    order = [i for i in range(len(scene.vehicles)) if i != scene.leader] + [scene.leader]  # leader on top
+    n = len(scene.vehicles)
+    leader = [scene.leader] if 0 <= scene.leader < n else []
+    order = [i for i in range(n) if i != scene.leader] + leader  # the leader drawn last, on top
     for i in order:
         u, v = scene.vehicles[i]
         c = bounds.cell(float(u), float(v), width, height)
