@@ -77,6 +77,7 @@ class Ports:
     api_local_base: int = 14580  # 0: ephemeral
     bind_host: str = "127.0.0.1"
     signing_key: bytes | None = None  # MAVLink 2 signing: sign everything, accept only signed
+    api_streams: bool = True  # False: the API links send telemetry only when asked (SET_MESSAGE_INTERVAL)
 
 
 class Fleet:
@@ -111,7 +112,7 @@ class Fleet:
             raise
         self.schedules = {
             "gcs": tm.Schedule(sim.n, [s[1] for s in tm.STREAMS]),
-            "api": tm.Schedule(sim.n, [s[2] for s in tm.STREAMS]),
+            "api": tm.Schedule(sim.n, [s[2] if ports.api_streams else 0.0 for s in tm.STREAMS]),
         }
         self.handlers: dict[str, Callable[[Vehicle, UdpLink, mavlink.MAVLink_message, Address], None]] = {
             "HEARTBEAT": self._on_heartbeat,
@@ -308,11 +309,11 @@ class Fleet:
         self, v: Vehicle, frame: int, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray, yaw: float, yawrate: float
     ) -> Target:
         sim, i = self.sim, v.i
-        heading = sim.yaw(i)
-        c, s = math.cos(heading), math.sin(heading)
-        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         is_ap = v.AUTOPILOT == 3
         if frame in (MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
+            heading = sim.yaw(i)  # only body frames need it (a quaternion to Euler per message)
+            c, s = math.cos(heading), math.sin(heading)
+            rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
             if is_ap:
                 pos = np.where(np.isfinite(pos), rot @ np.nan_to_num(pos), np.nan) + v.pos
                 if math.isfinite(yaw):
@@ -327,11 +328,17 @@ class Fleet:
         elif frame == MAV_FRAME_LOCAL_OFFSET_NED:
             pos = pos + v.pos
         else:
-            mask = ~np.isfinite(pos)
-            pos = sim.local_to_world(i, np.nan_to_num(pos))
-            pos[mask] = np.nan
-            vel = sim.local_vec_to_world(i, vel) if np.isfinite(vel).all() else vel
-            acc = sim.local_vec_to_world(i, acc) if np.isfinite(acc).all() else acc
+            # Finiteness in plain floats (a numpy reduction per 3-vector costs more than the maths).
+            finite = [math.isfinite(x) for x in pos.tolist()]
+            if all(finite):
+                pos = sim.local_to_world(i, pos)
+            elif any(finite):
+                mask = ~np.isfinite(pos)
+                pos = sim.local_to_world(i, np.nan_to_num(pos))
+                pos[mask] = np.nan
+            # else: a velocity or acceleration setpoint, the position all NaN as it came
+            vel = sim.local_vec_to_world(i, vel) if all(map(math.isfinite, vel.tolist())) else vel
+            acc = sim.local_vec_to_world(i, acc) if all(map(math.isfinite, acc.tolist())) else acc
         return Target(pos, vel, acc, yaw, yawrate, sim.t_s)
 
     def _on_target_global(self, v: Vehicle, link: UdpLink, msg: mavlink.MAVLink_message, addr: Address) -> None:

@@ -135,21 +135,16 @@ def decode_typemask(
     """Apply POSITION_TARGET_TYPEMASK: ignored components become NaN."""
     if type_mask & TM_FORCE:
         raise RejectedTarget("force setpoints are not supported")
-    pos = np.array(xyz, dtype=float)
-    vel = np.array(vxyz, dtype=float)
-    acc = np.array(axyz, dtype=float)
-    for k in range(3):
-        if type_mask & (1 << k):
-            pos[k] = np.nan
-        if type_mask & (1 << (k + 3)):
-            vel[k] = np.nan
-        if type_mask & (1 << (k + 6)):
-            acc[k] = np.nan
+    # Plain floats first, arrays once: every setpoint of every vehicle comes through here.
+    nan = math.nan
+    pos = [nan if type_mask & (1 << k) else float(xyz[k]) for k in range(3)]
+    vel = [nan if type_mask & (1 << (k + 3)) else float(vxyz[k]) for k in range(3)]
+    acc = [nan if type_mask & (1 << (k + 6)) else float(axyz[k]) for k in range(3)]
     yaw_v = math.nan if type_mask & TM_YAW else float(yaw)
     rate_v = math.nan if type_mask & TM_YAW_RATE else float(yaw_rate)
-    if not (np.isfinite(pos).any() or np.isfinite(vel).any() or np.isfinite(acc).any()):
+    if not any(map(math.isfinite, (*pos, *vel, *acc))):
         raise RejectedTarget("type_mask ignores position, velocity and acceleration")
-    return pos, vel, acc, yaw_v, rate_v
+    return np.array(pos), np.array(vel), np.array(acc), yaw_v, rate_v
 
 
 class Vehicle:
