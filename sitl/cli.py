@@ -147,6 +147,11 @@ def build_parser(prog: str = "gs sitl") -> argparse.ArgumentParser:
         metavar="PASSPHRASE",
         help="MAVLink 2 signing: sign all messages, accept only messages signed with this key",
     )
+    p.add_argument(
+        "--no-api-streams",
+        action="store_true",
+        help="API links send no telemetry until asked (when no offboard API listens: saves the simulator's CPU)",
+    )
     p.add_argument("--summary", type=Path, help="write a JSON ground-truth summary here on exit")
     p.add_argument("--force", action="store_true", help="overwrite an existing --summary file")
     p.add_argument("--quiet", action="store_true", help="no status line")
@@ -217,6 +222,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "gs sitl") -> int:
         gcs_local_base=args.gcs_local_base,
         api_local_base=args.api_local_base,
         signing_key=signing_key(args.signing_key) if args.signing_key else None,
+        api_streams=not args.no_api_streams,
     )
     try:
         fleet = Fleet(sim, ports)
