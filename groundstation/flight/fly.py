@@ -39,7 +39,9 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
     summary_path = None
     t_start = time.monotonic()
     if args.sitl:
-        launch = launch_sitl(args.sitl, args.autopilot, args.sitl_speed, course.path if course is not None else None)
+        launch = launch_sitl(
+            args.sitl, args.autopilot, args.sitl_speed, course.path if course is not None else None, api_streams=False
+        )  # gs listens on the GCS link only
         summary_path = launch.summary_path
         connections: tuple[str, ...] = (launch.connection,)
         origin = SITL_ORIGIN

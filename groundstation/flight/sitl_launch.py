@@ -74,16 +74,25 @@ class SitlLaunch:
 
 def launch_sitl(drones: int, autopilot: str = "px4", speed: float = 1.0, world: Path | None = None,
                 extra: list[str] | None = None, summary: Path | None = None,
-                pin: bool = True) -> SitlLaunch:  # fmt: skip
+                pin: bool = True, api_streams: bool = True) -> SitlLaunch:  # fmt: skip
     """Start ``python -m sitl`` on a free block of loopback ports. ``summary`` (default: a new
     temporary file) receives its ground-truth summary; with ``pin`` the simulator and this
-    process get separate CPUs (see :func:`separate_cpus`)."""
-    base = free_udp_block(drones + 1)
+    process get separate CPUs (see :func:`separate_cpus`). Without ``api_streams`` the
+    vehicles' API links stay quiet until asked: nobody listens on them when gs alone flies, and
+    their default streams (about 157 messages/s per vehicle) were two thirds of what the
+    simulator encoded and sent."""
+    # One free block for everything: the API ports (base..), the GCS port, and the vehicles' own
+    # GCS and API sockets. Left to the kernel's ephemeral ports, a vehicle's socket could land on
+    # an API port nobody has bound (with hundreds of vehicles, a few did in most runs): another
+    # vehicle's API link then talked to it, and it answered that link as a peer.
+    base = free_udp_block(3 * drones + 1)
     gcs_port = base + drones
     summary = summary or Path(tempfile.mkdtemp(prefix="gs-sitl-")) / "sitl-summary.json"
     cmd = [sys.executable, "-m", "sitl", "--drones", str(drones), "--autopilot", autopilot, "--speed", str(speed),
-           "--gcs-port", str(gcs_port), "--api-base-port", str(base), "--gcs-local-base", "0",
-           "--api-local-base", "0", "--quiet", "--summary", str(summary), "--force", *(extra or [])]  # fmt: skip
+           "--gcs-port", str(gcs_port), "--api-base-port", str(base),
+           "--gcs-local-base", str(gcs_port + 1), "--api-local-base", str(gcs_port + 1 + drones), "--quiet",
+           "--summary", str(summary), "--force",
+           *([] if api_streams else ["--no-api-streams"]), *(extra or [])]  # fmt: skip
     if world is not None:
         cmd += ["--world", str(world)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
