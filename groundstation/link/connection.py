@@ -10,7 +10,7 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from groundstation.link.mav import Message, Parser, mavlink, new_mav, new_signing
+from groundstation.link.mav import Message, Parser, fast_parse, mavlink, new_mav, new_signing
 from groundstation.link.tlog import TlogWriter
 from groundstation.link.transport import Address, Transport, open_transport
 
@@ -80,6 +80,10 @@ class Connection:
         """Parse and dispatch bytes from ``addr``; returns the number of messages, counts the rest."""
         self.counters.rx_bytes += len(data)
         parser = self._parser(addr)
+        if self._datagrams:
+            fast = fast_parse(parser, data)
+            if fast is not None:
+                return self._dispatch(addr, fast)
         signing = parser.signing
         bad_sig, rejected, replayed = signing.badsig_count, signing.reject_count, parser.replayed
         try:
@@ -96,7 +100,7 @@ class Connection:
             self.counters.rx_bad_signature += bad
             self.counters.rx_replayed += parser.replayed - replayed
             self.counters.rx_unsigned += refused - bad
-        count = 0
+        good: list[Message] = []
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 if refused:
@@ -107,8 +111,12 @@ class Connection:
             if isinstance(msg, mavlink.MAVLink_unknown):
                 self.counters.rx_unknown += 1  # neither its CRC nor its signature was checked
                 continue
+            good.append(msg)
+        return self._dispatch(addr, good)
+
+    def _dispatch(self, addr: Address, msgs: list[Message]) -> int:
+        for msg in msgs:
             self.counters.rx_messages += 1
-            count += 1
             if self.tlog is not None:
                 self.tlog.write(bytes(msg.get_msgbuf()))
             if self.on_message is not None:
@@ -116,11 +124,14 @@ class Connection:
                     self.on_message(self, addr, msg)
                 except Exception:
                     log.exception("%s: handling %s failed", self.url, msg.get_type())
-        return count
+        return len(msgs)
 
     def send(self, msg: Message, addr: Address = None) -> None:
         """Encode with this connection's sequence numbers and send (to every peer if addr is None)."""
-        buf = bytes(msg.pack(self.mav))
+        self.send_packed(bytes(msg.pack(self.mav)), addr)
+
+    def send_packed(self, buf: bytes, addr: Address = None) -> None:
+        """Send a packet packed with this connection's encoder at its current sequence number."""
         self.mav.seq = (self.mav.seq + 1) % 256  # pack() stamps the sequence, send() would advance it
         self.counters.tx_messages += 1
         if self.tlog is not None:

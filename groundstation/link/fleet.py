@@ -33,7 +33,7 @@ from groundstation.link.commands import (
 )
 from groundstation.link.connection import Connection
 from groundstation.link.frames import Geodetic, LocalFrame
-from groundstation.link.mav import Message, mavlink
+from groundstation.link.mav import Message, mavlink, pack_set_position_target_local_ned
 from groundstation.link.streamer import Setpoint, StreamSlot
 from groundstation.link.telemetry import VehicleSnapshot, VehicleState
 from groundstation.link.tlog import TlogWriter
@@ -130,6 +130,9 @@ class Fleet:
         self._tasks: list[asyncio.Task[None]] = []
         self._loop: asyncio.AbstractEventLoop | None = None
         self._readers: dict[int, int] = {}  # connection -> file descriptor being watched
+        self._kin_key: tuple[tuple[int, ...], tuple[int, ...]] | None = None  # kinematics' stacked frames
+        self._kin_frames: list[LocalFrame | None] = []
+        self._kin_ab: tuple[np.ndarray, np.ndarray] = (np.zeros((0, 3, 3)), np.zeros((0, 3)))
         self._t0 = time.monotonic()
         self.on_discovered: Callable[[int], None] | None = None
 
@@ -286,8 +289,12 @@ class Fleet:
             self.swarm_origin = state.home or origin
             for other in self.vehicles.values():
                 other.state.frame = None
-        for entry in self.vehicles.values():
-            s = entry.state
+            states = [entry.state for entry in self.vehicles.values()]
+        else:
+            # Only this vehicle's origin can have changed (the others' frames are up to date):
+            # going over the whole fleet made every HOME_POSITION and GPS_GLOBAL_ORIGIN O(N).
+            states = [state]
+        for s in states:
             o = s.local_origin()
             if o is not None and (s.frame is None or s.frame.origin != o):
                 s.frame = LocalFrame.between(o, self.swarm_origin)
@@ -362,18 +369,14 @@ class Fleet:
             frame = state.frame
             if frame is None:
                 continue
-
-            def to_ned(enu: tuple[float, float, float], is_vec: bool, frame: LocalFrame = frame) -> np.ndarray:
-                return frame.vec_enu_to_ned(np.array(enu)) if is_vec else frame.enu_to_ned(np.array(enu))
-
-            out = entry.stream.next_message(now, state.local_ned, state.attitude[2], to_ned)
+            out = entry.stream.next_message(now, state.local_ned, state.attitude[2], frame.enu_to_ned_floats)
             if out is None:
                 continue
             mask, pos, vel, yaw = out
-            msg = entry.conn.mav.set_position_target_local_ned_encode(
-                t_ms, sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, mask, *pos, *vel, 0.0, 0.0, 0.0, yaw, 0.0
-            )
-            entry.conn.send(msg, entry.addr)
+            conn = entry.conn
+            packet = pack_set_position_target_local_ned(conn.mav, t_ms, sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, mask,
+                                                        pos, vel, yaw)  # fmt: skip
+            conn.send_packed(packet, entry.addr)
             entry.last_sent_s = now
             if force:
                 entry.last_pushed_s = now
@@ -395,16 +398,30 @@ class Fleet:
 
         What a control tick needs, without building a full snapshot per vehicle.
         """
-        n = len(sysids)
-        pos = np.full((n, 3), np.nan)
-        vel = np.zeros((n, 3))
-        lost = np.zeros(n, dtype=bool)
-        for k, sysid in enumerate(sysids):
-            s = self._entry(sysid).state
-            lost[k] = s.lost
-            if s.frame is not None and s.local_ned is not None and s.local_vel is not None:
-                pos[k] = s.frame.ned_to_enu(s.local_ned)
-                vel[k] = s.frame.vec_ned_to_enu(s.local_vel)
+        states = [self._entry(sysid).state for sysid in sysids]
+        lost = np.array([s.lost for s in states], dtype=bool).reshape(-1)
+        known = [s.frame is not None and s.local_ned is not None and s.local_vel is not None for s in states]
+        pos = np.full((len(states), 3), np.nan)
+        vel = np.zeros((len(states), 3))
+        if not any(known):
+            return pos, vel, lost
+        # One batched product for the fleet instead of two small ones per vehicle; the stacked
+        # frame matrices are kept while the vehicles' frames stay the same objects.
+        idx = [k for k, ok in enumerate(known) if ok]
+        frames = [states[k].frame for k in idx]
+        key = (tuple(idx), tuple(id(f) for f in frames))
+        if self._kin_key != key:
+            self._kin_key = key
+            self._kin_frames = frames  # held, so no id in the key is reused while it is cached
+            self._kin_ab = (
+                np.array([f.a for f in frames if f is not None]),
+                np.array([f.b for f in frames if f is not None]),
+            )
+        a, b = self._kin_ab
+        ned = np.array([states[k].local_ned for k in idx], dtype=float)
+        ned_vel = np.array([states[k].local_vel for k in idx], dtype=float)
+        pos[idx] = np.matmul(a, ned[:, :, None])[:, :, 0] + b
+        vel[idx] = np.matmul(a, ned_vel[:, :, None])[:, :, 0]
         return pos, vel, lost
 
     def link_counters(self) -> dict[str, int]:

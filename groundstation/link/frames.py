@@ -9,6 +9,7 @@ per vehicle origin, after which positions and setpoints convert with one small p
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pymap3d
@@ -49,6 +50,26 @@ class LocalFrame:
 
     def vec_enu_to_ned(self, vec: np.ndarray) -> np.ndarray:
         return self.a.T @ np.asarray(vec, dtype=float)
+
+    @cached_property
+    def _to_ned_rows(self) -> tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]:
+        r0, r1, r2 = (tuple(float(x) for x in row) for row in self.a.T)
+        return r0, r1, r2  # type: ignore[return-value]
+
+    @cached_property
+    def _b_floats(self) -> tuple[float, float, float]:
+        return float(self.b[0]), float(self.b[1]), float(self.b[2])
+
+    def enu_to_ned_floats(self, enu: tuple[float, float, float], is_vec: bool) -> tuple[float, float, float]:
+        """``vec_enu_to_ned`` (``is_vec``) or ``enu_to_ned`` of one vector in plain floats: the
+        setpoint path converts one per vehicle and tick, where building arrays cost more than
+        the nine products (the results agree to rounding, 1e-12 m)."""
+        e, n, u = enu
+        if not is_vec:
+            b = self._b_floats
+            e, n, u = e - b[0], n - b[1], u - b[2]
+        r0, r1, r2 = self._to_ned_rows
+        return (r0[0] * e + r0[1] * n + r0[2] * u, r1[0] * e + r1[1] * n + r1[2] * u, r2[0] * e + r2[1] * n + r2[2] * u)
 
 
 def geodetic_to_enu(point: Geodetic, swarm: Geodetic) -> np.ndarray:

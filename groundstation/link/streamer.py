@@ -9,7 +9,7 @@ setpoint went stale, never the old command again.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,7 +70,7 @@ class StreamSlot:
         now: float,
         current_ned: np.ndarray | None,
         yaw_ned: float,
-        to_ned: Callable[[tuple[float, float, float], bool], np.ndarray],
+        to_ned: Callable[[tuple[float, float, float], bool], Iterable[float]],
     ) -> tuple[int, tuple[float, ...], tuple[float, ...], float] | None:
         """(type_mask, position NED, velocity NED, yaw) to send now, or None if nothing can be sent."""
         sp = self.setpoint

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 Address = tuple[str, int] | None
+READ_LIMIT = 64  # datagrams per read of a UDP transport (64 vehicles' 20 ms telemetry: about 1 ms of work)
 
 
 class LinkError(Exception):
@@ -78,8 +79,11 @@ class UdpTransport:
         return self.sock.fileno()
 
     def read(self) -> list[tuple[bytes, Address]]:
+        """The datagrams waiting, up to ``READ_LIMIT`` of them: the descriptor stays readable for
+        the rest, and the event loop comes back to it after its timers. Draining it whole kept the
+        loop here while hundreds of vehicles kept sending (a control tick waited behind it)."""
         out: list[tuple[bytes, Address]] = []
-        while True:
+        while len(out) < READ_LIMIT:
             try:
                 data, addr = self.sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
@@ -89,6 +93,7 @@ class UdpTransport:
             if self.listen:
                 self._peers[addr] = None
             out.append((data, addr))
+        return out
 
     def write(self, data: bytes, addr: Address) -> None:
         dests = [addr] if addr is not None else list(self._peers)
