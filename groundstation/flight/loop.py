@@ -170,6 +170,8 @@ class SwarmLoop:
         cmd[0] = lead
         # Followers: Reynolds from what they sense; the leader counts as a neighbour.
         alive = ~lost
+        if not alive.any():
+            return  # every vehicle out of the swarm (all links cut): nobody to command
         k_sep = self.spread_ctl.k_sep(ref.spread_m, int(alive.sum()))
         acc = reynolds.rule_accelerations(pos[alive], vel[alive], self.rules, leader=0, k_sep=k_sep)
         follower_cmd = reynolds.velocity_commands(self.prev_cmd[alive], acc, self.dt, self.rules)
@@ -198,10 +200,10 @@ class SwarmLoop:
             sent = self.prev_cmd.copy()
             sent[alive] -= HOLD_BRAKE_GAIN * vel[alive]
         made = self.fleet.now()
-        for k, sysid in enumerate(self.sysids):
-            if alive[k]:
-                v = tuple(float(x) for x in sent[k])
-                self.fleet.set_setpoint(sysid, Setpoint("velocity", vel_enu_mps=v, made_s=made))  # type: ignore[arg-type]
+        rows = sent.tolist()  # plain floats for the whole fleet at once
+        for sysid, ok, v in zip(self.sysids, alive.tolist(), rows, strict=True):
+            if ok:
+                self.fleet.set_setpoint(sysid, Setpoint("velocity", vel_enu_mps=tuple(v), made_s=made))  # type: ignore[arg-type]
         t_send = time.monotonic()
         self.fleet.send_setpoints()
         if fresh is not None:
