@@ -175,6 +175,8 @@ def run(sizes: tuple[int, ...], seconds: float, repeat: int) -> tuple[str, dict[
         rows,
     )
     text += f"\n\n60 s simulated flight of 4 vehicles, lockstep: {flight.text()} s wall"
+    peer_text, peer = run_peer(sizes, repeat, results)
+    text += "\n\n" + peer_text
     data = {
         "sizes": [
             {
@@ -188,7 +190,66 @@ def run(sizes: tuple[int, ...], seconds: float, repeat: int) -> tuple[str, dict[
             for r in results
         ],
         "lockstep_60s_4_vehicles_wall_s": flight.as_dict(),
+        "peer": peer if peer else peer_text,
         "seconds_per_run": seconds,
         "repeat": repeat,
     }
+    return text, data
+
+
+PEER_BUDGET_S = 2.0  # wall time per peer size (few steps at large N: RotorPy steps each vehicle alone)
+
+
+def peer_rotorpy(n: int, repeat: int) -> tuple[Figure, Figure] | str:
+    """RotorPy (``pip install rotorpy``), N Crazyflie quadrotors hovering under its SE(3)
+    controller, stepped one by one at the SITL's physics rate (250 Hz): (real-time factor,
+    microseconds per vehicle step). A string says why it was skipped."""
+    try:
+        from rotorpy.controllers.quadrotor_control import SE3Control
+        from rotorpy.vehicles.crazyflie_params import quad_params
+        from rotorpy.vehicles.multirotor import Multirotor
+    except ImportError as exc:
+        return f"RotorPy not installed (pip install rotorpy): {exc}"
+    dt = 0.004
+    hover = {"x": np.zeros(3), "x_dot": np.zeros(3), "x_ddot": np.zeros(3), "x_dddot": np.zeros(3),
+             "x_ddddot": np.zeros(3), "yaw": 0.0, "yaw_dot": 0.0, "yaw_ddot": 0.0}  # fmt: skip
+    np.random.seed(0)  # RotorPy adds motor noise with the global generator
+    vehicles = [Multirotor(quad_params) for _ in range(n)]
+    controllers = [SE3Control(quad_params) for _ in range(n)]
+    states = [dict(v.initial_state) for v in vehicles]
+
+    def steps(count: int, t: float) -> float:
+        t0 = time.perf_counter()
+        for _ in range(count):
+            for k in range(n):
+                control = controllers[k].update(t, states[k], hover)
+                states[k] = vehicles[k].step(states[k], control, dt)
+            t += dt
+        return time.perf_counter() - t0
+
+    per_step = steps(2, 0.0) / 2  # warm-up, and the size of a run
+    count = max(2, min(250, int(PEER_BUDGET_S / max(repeat, 1) / max(per_step, 1e-9))))
+    rtf, us = [], []
+    for r in range(repeat):
+        wall = steps(count, (r + 1) * count * dt)
+        rtf.append(count * dt / wall)
+        us.append(wall / (count * n) * 1e6)
+    return Figure.of(rtf), Figure.of(us)
+
+
+def run_peer(sizes: tuple[int, ...], repeat: int, ours: list[SitlResult]) -> tuple[str, list[dict[str, Any]]]:
+    rows, data = [], []
+    for r in ours:
+        peer = peer_rotorpy(r.n, repeat)
+        own_rtf = 1e6 / (250 * (r.physics_step_us.median + r.control_step_us.median))
+        if isinstance(peer, str):
+            return f"Peer simulator: skipped: {peer}", []
+        prtf, pus = peer
+        rows.append([str(r.n), prtf.text(".3f"), pus.text(".0f"), f"{own_rtf:.1f}", r.rtf.text(),
+                     f"{own_rtf / prtf.median:,.0f}x"])  # fmt: skip
+        data.append({"n": r.n, "rotorpy_rtf": prtf.as_dict(), "rotorpy_us_per_vehicle_step": pus.as_dict(),
+                     "sitl_physics_control_rtf": own_rtf, "sitl_full_rtf": r.rtf.median})  # fmt: skip
+    text = "Peer: RotorPy 3 (Crazyflie, SE3Control, solve_ivp per vehicle), 250 Hz steps, hovering, one core\n"
+    text += table(["N", "RotorPy RTF", "RotorPy us/vehicle-step", "SITL physics+control RTF", "SITL full RTF",
+                   "SITL / RotorPy"], rows)  # fmt: skip
     return text, data
