@@ -91,7 +91,7 @@ def run(sizes: tuple[int, ...], seconds: float, repeat: int) -> tuple[str, dict[
             f"gs, {min(n, 254)} vehicles, control loop + tlog, {secs:g} s",
             _GS.format(n=min(n, 254), seconds=secs),
         ),
-        "calibration": ("calibration fit, 2 min 120 Hz two-hand recording", _CALIBRATION),
+        "calibration": ("calibration fit, 2 min 120 Hz two-hand recording", _CALIBRATION.format()),
     }
     rows, data = [], {}
     for key, (label, code) in workloads.items():
