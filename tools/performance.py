@@ -220,7 +220,7 @@ def page(data: dict[str, Any], flight: dict[str, Any] | None, load: str) -> str:
     mem = b["memory"]["workloads"]
     rows = [[w["label"], _m(w["peak_mb"], ".0f"), _m(w["before_workload_mb"], ".0f"), f"{w['goal_mb']:.0f}",
              "yes" if w["peak_mb"]["max"] < w["goal_mb"] else "no"] for w in mem.values()]  # fmt: skip
-    out += ["## Memory (`gs bench memory`)", "", "Peak RSS (`ru_maxrss`) of a fresh process running the workload, "
+    out += ["## Memory (`gs bench memory`)", "", "Peak RSS (`VmHWM`) of a fresh process running the workload, "
             "beside the same process's peak before it.", "",
             _table(["workload", "peak RSS MB", "before the workload MB", "goal MB", "under goal"], rows), "",
             "![memory](performance/memory.png)", ""]  # fmt: skip

@@ -45,6 +45,7 @@ def run(sizes: tuple[int, ...], seconds: float, repeat: int) -> tuple[str, dict[
     rows, data = [], []
     for n in sizes:
         reps = max(5, int(seconds * 50 / max(1, n // 64)))
+        _tick_us(n, max(5, reps // 10), rng)  # warm-up
         fig = Figure.of([_tick_us(n, reps, rng) for _ in range(repeat)])
         rows.append([str(n), fig.text(".0f"), f"{fig.median / 1000:.2f}", f"{fig.median / 20000 * 100:.1f}"])
         data.append({"n": n, "tick_us": fig.as_dict()})

@@ -67,6 +67,7 @@ def run(sizes: tuple[int, ...], seconds: float, repeat: int) -> tuple[str, dict[
     rows, data = [], []
     for rate in sizes:
         for label, settings in SETTINGS.items():
+            figures(settings, rate)  # warm-up
             runs = [figures(settings, rate) for _ in range(repeat)]
             fig = {k: Figure.of([r[k] for r in runs]) for k in runs[0]}
             rows.append([str(rate), label, f"{fig['jitter_mm'].median:.2f}", f"{fig['lag_ms'].median:.1f}",

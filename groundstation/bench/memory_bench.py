@@ -6,7 +6,7 @@
   set-up);
 - the calibration fit (default method) of a 2-minute, 120 Hz two-hand recording.
 
-Each figure is ``ru_maxrss`` of a child process that imports what it needs and runs the
+Each figure is the peak RSS (``VmHWM``) of a child process that imports what it needs and runs the
 workload once; beside it, the same process's peak before the workload (interpreter, numpy,
 scipy and the modules imported), so the workload's own share shows.
 """
@@ -23,9 +23,18 @@ from groundstation.bench.stats import Figure, table
 DEFAULT_SIZES = (256,)
 GOALS_MB = {"sitl": 250.0, "gs": 300.0, "calibration": 500.0}
 
+# VmHWM, not ru_maxrss: Linux carries ru_maxrss over fork and exec, so a child of a big parent
+# would report the parent's size.
 _PRELUDE = """
 import json, resource, sys
 def peak_mb():
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 """
 
