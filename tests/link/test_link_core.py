@@ -191,7 +191,9 @@ def test_local_frames_agree_with_geodesy(lat0, lon0, dn, de, du, local):
     expected = geodetic_to_enu(Geodetic(float(plat), float(plon), float(palt)), swarm)
     np.testing.assert_allclose(frame.ned_to_enu(np.array(local)), expected, atol=2e-3)
     np.testing.assert_allclose(frame.enu_to_ned(frame.ned_to_enu(np.array(local))), local, atol=1e-6)
-    assert math.isclose(np.linalg.det(frame.a), 1.0, abs_tol=1e-9)  # a rotation: both frames right-handed
+    # A rotation (both frames right-handed), to the precision of 1 m differences of ECEF coordinates
+    # some 6.4e6 m from the centre (float64: about 1e-9).
+    assert math.isclose(np.linalg.det(frame.a), 1.0, abs_tol=1e-8)
 
 
 async def test_tcp_server_connection_accepts_a_vehicle():
