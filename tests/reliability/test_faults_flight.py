@@ -235,8 +235,8 @@ async def test_a_course_on_lossy_slow_links(monkeypatch: pytest.MonkeyPatch, cap
 
     def through_proxy(drones: int, autopilot: str = "px4", speed: float = 1.0, world: Path | None = None,
                       extra: list[str] | None = None, summary: Path | None = None,
-                      pin: bool = True) -> SitlLaunch:  # fmt: skip
-        real = launch_sitl(drones, autopilot, speed, world, extra, summary, pin=False)
+                      pin: bool = True, api_streams: bool = True) -> SitlLaunch:  # fmt: skip
+        real = launch_sitl(drones, autopilot, speed, world, extra, summary, pin=False, api_streams=api_streams)
         gs_port = free_udp_block(1)
         proxy = FaultProxy(("127.0.0.1", real.gcs_port), ("127.0.0.1", gs_port), plan, max_runtime_s=300).start()
         launch = ProxiedLaunch(real.proc, gs_port, real.api_base_port, real.summary_path, proxy)
