@@ -2,13 +2,15 @@
 
 A request waits for the COMMAND_ACK of the same command from the target (compid 1) addressed
 to this station, times out, retries a bounded number of times with an increasing
-confirmation, keeps waiting while the vehicle reports IN_PROGRESS, and raises a typed error
-for anything but ACCEPTED. Requests for the same command to the same vehicle are serialised.
+confirmation (more times on a link that measurably loses packets), keeps waiting while the
+vehicle reports IN_PROGRESS, and raises a typed error for anything but ACCEPTED. Requests for
+the same command to the same vehicle are serialised.
 """
 
 from __future__ import annotations
 
 import asyncio
+import math
 from dataclasses import dataclass
 
 MAV_RESULT_ACCEPTED = 0
@@ -52,6 +54,25 @@ class RetryPolicy:
     timeout_s: float = 0.5
     retries: int = 3
     in_progress_timeout_s: float = 3.0
+    max_retries: int = 12
+    give_up_chance: float = 1e-4
+
+    def tries(self, loss: float) -> int:
+        """How often to send a request on a link that loses ``loss`` of its packets.
+
+        A try succeeds when the request and its answer both arrive; with the loss measured on
+        the downlink taken for both directions, a try fails with q = 1 - (1 - loss)^2. Enough
+        tries are made that all of them fail with a chance below ``give_up_chance`` (at 30 % loss
+        q = 0.51, so 4 tries fail 7 % of the time and 13 tries 0.02 %), never fewer than
+        ``retries + 1`` and never more than ``max_retries + 1``.
+        """
+        least, most = self.retries + 1, max(self.retries, self.max_retries) + 1
+        q = 1.0 - (1.0 - min(max(loss, 0.0), 1.0)) ** 2
+        if q <= 0.0:
+            return least
+        if q >= 1.0:
+            return most
+        return min(max(least, math.ceil(math.log(self.give_up_chance) / math.log(q))), most)
 
 
 class PendingAck:

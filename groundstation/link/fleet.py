@@ -302,9 +302,10 @@ class Fleet:
     async def _setup_vehicle(self, sysid: int, rounds: int = SETUP_ROUNDS) -> None:
         """Ask for the origin and home, and the telemetry rates the control loop needs.
 
-        A request that timed out is asked again, for up to ``rounds`` rounds: on a lossy link one
-        command in 15 fails all its tries (30% loss each way), and a vehicle left at its default
-        stream rates (LOCAL_POSITION_NED at 1 Hz on PX4's GCS link) cannot be flown.
+        A request that timed out is asked again, for up to ``rounds`` rounds: just after discovery
+        the link's loss is not measured yet, so a command gets the lossless number of tries (at
+        30% loss each way one in 15 fails them all), and a vehicle left at its default stream
+        rates (LOCAL_POSITION_NED at 1 Hz on PX4's GCS link) cannot be flown.
         """
         requests: list[tuple[float, ...]] = [(512, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN),
                                              (512, mavlink.MAVLINK_MSG_ID_HOME_POSITION)]  # fmt: skip
@@ -476,8 +477,9 @@ class Fleet:
         async with lock:
             pending = PendingAck()
             self._pending[key] = pending
+            tries = policy.tries(entry.state.seq.loss())
             try:
-                for attempt in range(policy.retries + 1):
+                for attempt in range(tries):
                     conn = entry.conn
                     if frame is None:
                         msg = conn.mav.command_long_encode(sysid, 1, command, attempt, *p)
@@ -502,7 +504,7 @@ class Fleet:
                             timeout = policy.in_progress_timeout_s
                             continue
                         break
-                raise CommandTimeout(sysid, f"command {command}", f"no COMMAND_ACK after {policy.retries + 1} tries")
+                raise CommandTimeout(sysid, f"command {command}", f"no COMMAND_ACK after {tries} tries")
             finally:
                 self._pending.pop(key, None)
 
@@ -599,7 +601,7 @@ class Fleet:
         entry = self._entry(sysid)
         policy = self.config.policy
         key = (sysid, name)
-        for _ in range(policy.retries + 1):
+        for _ in range(policy.tries(entry.state.seq.loss())):
             fut: asyncio.Future[Message] = asyncio.get_running_loop().create_future()
             self._param_waiters[key] = fut
             entry.conn.send(send(entry.conn), entry.addr)

@@ -20,6 +20,7 @@ class FakeVehicle:
     local_ned: tuple[float, float, float] = (1.0, 2.0, -3.0)
     on_command: Callable[[mavlink.MAVLink_message], list[int]] | None = None  # results to ACK with
     received: list[tuple[float, mavlink.MAVLink_message]] = field(default_factory=list)
+    lose_in_10: int = 0  # of every ten packets this many are numbered but never sent (a lossy downlink)
 
     def __post_init__(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -31,7 +32,9 @@ class FakeVehicle:
         self._task: asyncio.Task[None] | None = None
 
     def send(self, msg: mavlink.MAVLink_message) -> None:
-        self.sock.sendto(msg.pack(self.mav), ("127.0.0.1", self.port))
+        data = msg.pack(self.mav)
+        if self.mav.seq % 10 >= self.lose_in_10:
+            self.sock.sendto(data, ("127.0.0.1", self.port))
         self.mav.seq = (self.mav.seq + 1) % 256
 
     async def run(self) -> None:

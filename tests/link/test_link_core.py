@@ -81,6 +81,28 @@ async def test_command_retries_with_confirmation_then_times_out():
         await fleet.close()
 
 
+def test_more_tries_on_a_lossy_link():
+    policy = RetryPolicy()
+    assert [policy.tries(loss) for loss in (0.0, 0.02, 0.1, 0.3, 0.6, 1.0)] == [4, 4, 6, 13, 13, 13]
+    q = 1 - 0.9**2  # 10 % loss each way: six tries all fail with a chance below 1e-4, five do not
+    assert q**6 < 1e-4 < q**5
+    assert RetryPolicy(retries=5).tries(0.0) == 6 and RetryPolicy(retries=5, max_retries=2).tries(0.9) == 6
+
+
+async def test_a_command_on_a_link_losing_30_percent_is_tried_13_times():
+    fleet, vehicle = await _fleet_and_vehicle(on_command=lambda m: [], lose_in_10=3)
+    try:
+        await asyncio.sleep(1.0)  # two windows of the loss measurement
+        assert fleet.snapshot(1).packet_loss == pytest.approx(0.3, abs=0.04)
+        with pytest.raises(CommandTimeout, match="after 13 tries"):
+            await fleet.command(1, 400, 1)
+        tries = [m for _, m in vehicle.of_type("COMMAND_LONG") if m.command == 400]
+        assert [m.confirmation for m in tries] == list(range(13))
+    finally:
+        await vehicle.stop()
+        await fleet.close()
+
+
 async def test_in_progress_extends_the_wait_and_denials_raise():
     def script(msg):  # type: ignore[no-untyped-def]
         if msg.command == 22:
