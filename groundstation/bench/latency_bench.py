@@ -2,11 +2,13 @@
 
 N scripted vehicles (one UDP socket each, on loopback) are known to a Fleet through telemetry
 fed to it each tick (a heartbeat in the external-control mode and a fresh LOCAL_POSITION_NED);
-a :class:`SwarmLoop` ticks at 50 Hz on a timer with an operator sample taken just before the
-tick. Each vehicle's socket stamps its setpoint's arrival in the kernel (``SO_TIMESTAMPNS``), so
-the figure is sample to datagram on the socket: to the first vehicle's and to the last
-vehicle's (the whole fleet's burst). The floor, in the same run: a bare UDP datagram on
-loopback, from before ``sendto`` to its kernel arrival stamp, and to ``recv`` returning.
+a :class:`SwarmLoop` ticks at 50 Hz on a timer, with the garbage collector run between ticks
+as in a flight, and the operator's sample is taken the moment the loop reads it (as the newest
+keyboard state or hand frame is). Each vehicle's socket stamps its setpoint's arrival in the
+kernel (``SO_TIMESTAMPNS``), so the figure is sample to datagram on the socket: to the first
+vehicle's and to the last vehicle's (the whole fleet's burst). The floor, in the same run: a
+bare UDP datagram on loopback, from before ``sendto`` to its kernel arrival stamp, and to
+``recv`` returning.
 """
 
 from __future__ import annotations
@@ -79,7 +81,7 @@ def loopback_floor(samples: int) -> tuple[list[float], list[float]]:
 
 
 async def _run_size(n: int, seconds: float, tlog_dir: Path) -> dict[str, float]:
-    from groundstation.flight.loop import SwarmLoop
+    from groundstation.flight.loop import SwarmLoop, collect_garbage, collector_between_ticks
     from groundstation.link.fleet import Fleet, FleetConfig
     from groundstation.link.frames import Geodetic
     from groundstation.link.mav import MAVLink
@@ -115,29 +117,30 @@ async def _run_size(n: int, seconds: float, tlog_dir: Path) -> dict[str, float]:
             assert len(ids) == n and all(fleet.vehicles[v].state.frame is not None for v in ids)
             for sysid in ids:
                 fleet.stream(sysid)
-            sample_t: list[float] = [0.0]
+            sampled_at: list[float] = [0.0]  # time.time() of the sample, the clock of the arrival stamps
 
             def source(now: float) -> DofCommand:
-                return DofCommand(x=0.3, y=0.1, t_s=sample_t[0])
+                sampled_at[0] = time.time()
+                return DofCommand(x=0.3, y=0.1, t_s=now)
 
             loop = SwarmLoop(fleet, ids, source)
             first, last = [], []
             ticks = round(seconds * RATE_HZ)
             warm = round(RATE_HZ)  # a second of ticks first: the warm-up, not in the figures
             t_next = time.monotonic()
-            for step in range(1, warm + ticks + 1):
-                telemetry(step)
-                for sock in socks:
-                    _arrivals(sock)  # drop what the periodic stream sent meanwhile
-                t_next += 1.0 / RATE_HZ
-                await asyncio.sleep(max(0.0, t_next - time.monotonic()))
-                wall = time.time()
-                sample_t[0] = fleet.now()
-                loop.tick(fleet.now())
-                got = [a for sock in socks for a in _arrivals(sock)]
-                if step > warm and len(got) >= n:
-                    first.append(min(got) - wall)
-                    last.append(max(got) - wall)
+            with collector_between_ticks():  # as a flight runs: collections between ticks, not in them
+                for step in range(1, warm + ticks + 1):
+                    telemetry(step)
+                    for sock in socks:
+                        _arrivals(sock)  # drop what the periodic stream sent meanwhile
+                    t_next += 1.0 / RATE_HZ
+                    await asyncio.sleep(max(0.0, t_next - time.monotonic()))
+                    loop.tick()
+                    got = [a for sock in socks for a in _arrivals(sock)]
+                    if step > warm and len(got) >= n:
+                        first.append(min(got) - sampled_at[0])
+                        last.append(max(got) - sampled_at[0])
+                    collect_garbage()
             assert loop.stats.holds == 0, "the loop held: a vehicle looked lost"
     finally:
         for sock in socks:

@@ -9,10 +9,12 @@ own rate, jitter, and the latency from an input sample's timestamp to its setpoi
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import gc
+import math
 import select
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import TypeVar
 
@@ -143,13 +145,26 @@ class SwarmLoop:
             return np.zeros((0, 3)), np.zeros(0)
         return np.vstack(pts), np.concatenate(keep)
 
-    def tick(self, now: float) -> None:
+    def tick(self) -> None:
+        """One control step on the newest telemetry and operator input, its setpoints sent."""
         pos, vel, lost = self._positions()
         if np.isnan(pos).any():
             return
         if lost.all():  # no vehicle to command (their own link-loss failsafes act); wait for one back
             self.stats.holds += 1
             return
+        # What telemetry alone decides comes first: the followers' neighbour sums, the obstacles
+        # (the course, and lost vehicles' last positions) and the safety layer's pair geometry.
+        # The operator's input is read after them, so its way to the wire is only what it
+        # changes: the leader, the separation gain, the safety passes and the send.
+        alive = ~lost
+        terms = reynolds.rule_terms(pos[alive], vel[alive], self.rules, leader=0)
+        obs, keep = self._static_obstacles(pos[alive])
+        if lost.any():
+            obs = np.vstack([obs, pos[lost]])
+            keep = np.concatenate([keep, np.full(int(lost.sum()), self.limits.min_separation_m)])
+        scene = safety.prepare(pos[alive], vel[alive], self.limits, obs, keep)
+        now = self.fleet.now()
         sample = self.source(now)
         age = now - sample.t_s if sample is not None else float("inf")
         leader_ok = not lost[0]
@@ -163,7 +178,7 @@ class SwarmLoop:
         # Leash: a velocity-mode reference must not run away while the safety layer (a fence, an
         # obstacle) holds the leader back, or the swarm would lurch when released.
         gap = self.commander.target - pos[0]
-        dist = float(np.linalg.norm(gap))
+        dist = math.hypot(*gap.tolist())
         if dist > LEASH_M:
             self.commander.target = pos[0] + gap * (LEASH_M / dist)
             ref = type(ref)(self.commander.target.copy(), ref.vel_enu_mps, ref.spread_m)
@@ -172,24 +187,16 @@ class SwarmLoop:
         lead = ref.vel_enu_mps + 1.0 * (ref.pos_enu_m - pos[0])
         cmd[0] = lead
         # Followers: Reynolds from what they sense; the leader counts as a neighbour.
-        alive = ~lost
-        if not alive.any():
-            return  # every vehicle out of the swarm (all links cut): nobody to command
         k_sep = self.spread_ctl.k_sep(ref.spread_m, int(alive.sum()))
-        acc = reynolds.rule_accelerations(pos[alive], vel[alive], self.rules, leader=0, k_sep=k_sep)
+        acc = terms.accelerations(k_sep)
         follower_cmd = reynolds.velocity_commands(self.prev_cmd[alive], acc, self.dt, self.rules)
         idx = np.nonzero(alive)[0]
         cmd[idx[1:]] = follower_cmd[1:]
         if self.rules.planar:
             cmd[idx[1:], 2] = 1.0 * (ref.pos_enu_m[2] - pos[idx[1:], 2]) + ref.vel_enu_mps[2]
-        # Safety: lost vehicles' last positions and the course are obstacles.
-        obs, keep = self._static_obstacles(pos[alive])
-        if lost.any():
-            obs = np.vstack([obs, pos[lost]])
-            keep = np.concatenate([keep, np.full(int(lost.sum()), self.limits.min_separation_m)])
         safe, self.last_report = safety.apply(
-            pos[alive], vel[alive], cmd[alive], self.prev_cmd[alive], self.dt, self.limits,
-            input_age_s=age, leader_ok=leader_ok, obstacles=obs, obstacle_keep_m=keep,
+            scene.pos, scene.vel, cmd[alive], self.prev_cmd[alive], self.dt, self.limits,
+            input_age_s=age, leader_ok=leader_ok, scene=scene,
         )  # fmt: skip
         self.prev_cmd[alive] = safe
         self.prev_cmd[lost] = 0.0
@@ -234,29 +241,28 @@ class SwarmLoop:
         """
         loop = asyncio.get_running_loop()
         t0 = loop.time()
-        k = 0
         self.running = True
-        was_enabled = gc.isenabled()
-        gc.freeze()  # what exists now lives for the flight: keep it out of the collections
-        gc.disable()
         try:
-            while not until() and loop.time() - t0 < timeout_s:
-                k += 1
-                deadline = t0 + k * self.dt
-                delay = deadline - loop.time()
-                if delay > SPIN_S:
-                    await asyncio.sleep(delay - SPIN_S)
-                    self.stats.timer_late_s.append(loop.time() - (deadline - SPIN_S))
-                await self._until(deadline)
-                self.stats.jitter_s.append(loop.time() - deadline)
-                self.stats.ticks += 1
-                self.tick(self.fleet.now())
-                _collect_garbage()
+            with collector_between_ticks():
+                await self._ticks(loop, t0, until, timeout_s)
         finally:
             self.running = False
-            if was_enabled:
-                gc.enable()
-            gc.unfreeze()
+
+    async def _ticks(self, loop: asyncio.AbstractEventLoop, t0: float, until: Callable[[], bool],
+                     timeout_s: float) -> None:  # fmt: skip
+        k = 0
+        while not until() and loop.time() - t0 < timeout_s:
+            k += 1
+            deadline = t0 + k * self.dt
+            delay = deadline - loop.time()
+            if delay > SPIN_S:
+                await asyncio.sleep(delay - SPIN_S)
+                self.stats.timer_late_s.append(loop.time() - (deadline - SPIN_S))
+            await self._until(deadline)
+            self.stats.jitter_s.append(loop.time() - deadline)
+            self.stats.ticks += 1
+            self.tick()
+            collect_garbage()
 
 
 async def _wait_precisely(loop: asyncio.AbstractEventLoop, deadline: float, fds: list[int]) -> None:
@@ -277,7 +283,23 @@ async def _wait_precisely(loop: asyncio.AbstractEventLoop, deadline: float, fds:
             await asyncio.sleep(0)
 
 
-def _collect_garbage() -> None:
+@contextlib.contextmanager
+def collector_between_ticks() -> Iterator[None]:
+    """The garbage collector as a flight runs it: what exists now lives for the flight (frozen,
+    out of the collections), and automatic collection is off, so that no collection lands inside
+    a tick; the loop calls :func:`collect_garbage` after each one."""
+    was_enabled = gc.isenabled()
+    gc.freeze()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
+        gc.unfreeze()
+
+
+def collect_garbage() -> None:
     """What the collector would have done by itself, by its own thresholds, but now."""
     counts, limits = gc.get_count(), gc.get_threshold()
     for generation in (2, 1, 0):

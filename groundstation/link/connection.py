@@ -134,9 +134,9 @@ class Connection:
         """Send a packet packed with this connection's encoder at its current sequence number."""
         self.mav.seq = (self.mav.seq + 1) % 256  # pack() stamps the sequence, send() would advance it
         self.counters.tx_messages += 1
+        self.transport.write(buf, addr)  # on the wire first, then in the log
         if self.tlog is not None:
             self.tlog.write(buf)
-        self.transport.write(buf, addr)
 
     def peers(self) -> list[Address]:
         return self.transport.peers()

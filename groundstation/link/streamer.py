@@ -28,6 +28,7 @@ TYPE_MASKS = {
     ("position_velocity", True): _ACC | _YAW_RATE,  # 2496
 }
 DEFAULT_VALID_S = 0.25
+_ZERO = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -76,11 +77,10 @@ class StreamSlot:
         sp = self.setpoint
         if sp is not None and not sp.stale(now):
             self.hold_ned = None
-            pos = to_ned(sp.pos_enu_m, False) if sp.pos_enu_m is not None else np.zeros(3)
-            vel = to_ned(sp.vel_enu_mps, True) if sp.vel_enu_mps is not None else np.zeros(3)
+            pos = tuple(map(float, to_ned(sp.pos_enu_m, False))) if sp.pos_enu_m is not None else _ZERO
+            vel = tuple(map(float, to_ned(sp.vel_enu_mps, True))) if sp.vel_enu_mps is not None else _ZERO
             yaw = sp.yaw_ned_rad
-            mask = TYPE_MASKS[(sp.kind, yaw is not None)]
-            return mask, tuple(float(v) for v in pos), tuple(float(v) for v in vel), 0.0 if yaw is None else yaw
+            return TYPE_MASKS[(sp.kind, yaw is not None)], pos, vel, 0.0 if yaw is None else yaw
         # Stale or never set: hold where the vehicle was when the setpoint went stale.
         if self.hold_ned is None:
             if current_ned is None:

@@ -60,9 +60,10 @@ def accelerations(
     ``k_sep`` may be given per agent (spread control modulates it). Agents with no neighbour
     get zero. Coincident agents get no separation direction from each other (no NaN).
     """
-    acc, a, b, mutual = _rules(pos, vel, params, leader, k_sep)
-    rows, cols = (np.concatenate([a, b]), np.concatenate([b, a])) if mutual else (a, b)
-    return acc, edges_to_table(rows, cols, pos.shape[0])
+    terms = rule_terms(pos, vel, params, leader)
+    a, b = terms.edges
+    rows, cols = (np.concatenate([a, b]), np.concatenate([b, a])) if terms.mutual else (a, b)
+    return terms.accelerations(k_sep), edges_to_table(rows, cols, pos.shape[0])
 
 
 def rule_accelerations(
@@ -72,8 +73,39 @@ def rule_accelerations(
     leader: int | None = None,
     k_sep: np.ndarray | float | None = None,
 ) -> np.ndarray:
-    """As :func:`accelerations`, without building the neighbour table (what a control tick needs)."""
-    return _rules(pos, vel, params, leader, k_sep)[0]
+    """As :func:`accelerations`, without building the neighbour table."""
+    return rule_terms(pos, vel, params, leader).accelerations(k_sep)
+
+
+@dataclass(frozen=True)
+class RuleTerms:
+    """What each agent's neighbours contribute, summed, before the separation gain is chosen.
+
+    The separation gain multiplies a per-agent sum (agent i's gain applies to every term i
+    sees), so with ``steer_i = sum_j (k_coh r_ij + k_ali (v_j - v_i))`` and
+    ``away_i = sum_j -r_ij / |r_ij|``, the rules are ``(steer_i + k_sep_i away_i) / |A_i|``. A
+    control tick sums these from telemetry and picks the gain, which follows the operator's
+    spread command, only once it has read the operator's input.
+    """
+
+    params: ReynoldsParams
+    steer: np.ndarray  # (N, 3)
+    away: np.ndarray  # (N, 3)
+    count: np.ndarray  # (N,) neighbours sensed
+    pull: np.ndarray | None  # (N, 3) migration toward the leader, if any
+    leader: int | None
+    edges: tuple[np.ndarray, np.ndarray]  # a[e] senses b[e] (and b[e] senses a[e] if mutual)
+    mutual: bool
+
+    def accelerations(self, k_sep: np.ndarray | float | None = None) -> np.ndarray:
+        ks = np.asarray(self.params.k_sep if k_sep is None else k_sep, dtype=float)
+        away = self.away * ks if ks.ndim == 0 else self.away * np.broadcast_to(ks, self.count.shape)[:, None]
+        acc = (self.steer + away) / np.maximum(self.count, 1)[:, None]
+        if self.pull is not None:
+            acc += self.pull
+        if self.leader is not None:
+            acc[self.leader] = 0.0
+        return acc
 
 
 @functools.lru_cache(maxsize=64)
@@ -106,68 +138,48 @@ def _sensed(pos: np.ndarray, vel: np.ndarray, params: ReynoldsParams) -> tuple[n
     return rows, cols, False
 
 
-def _rules(
-    pos: np.ndarray,
-    vel: np.ndarray,
-    params: ReynoldsParams,
-    leader: int | None,
-    k_sep: np.ndarray | float | None,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-    """The three rules over neighbour pairs: per-agent sums are weighted ``bincount`` calls, so
-    the cost is linear in the number of pairs, with no per-agent loop. Per-pair vectors are held
-    axis-major, ``(3, pairs)`` (numpy is slow over a trailing axis of length 3)."""
+def rule_terms(pos: np.ndarray, vel: np.ndarray, params: ReynoldsParams, leader: int | None = None) -> RuleTerms:
+    """The three rules' sums over neighbour pairs: per-agent sums are weighted ``bincount``
+    calls, so the cost is linear in the number of pairs, with no per-agent loop. Per-pair vectors
+    are held axis-major, ``(3, pairs)`` (numpy is slow over a trailing axis of length 3)."""
     n = pos.shape[0]
     a, b, mutual = _sensed(pos, vel, params)
-    acc = np.zeros((n, 3)) if len(a) == 0 else _neighbour_terms(pos, vel, params, k_sep, a, b, mutual)
+    steer, away = np.zeros((n, 3)), np.zeros((n, 3))
+    count = np.zeros(n, dtype=np.intp)
+    if len(a):
+        pt, vt = np.ascontiguousarray(pos.T), np.ascontiguousarray(vel.T)
+        r = pt.take(b, axis=1) - pt.take(a, axis=1)  # r_ab = p_b - p_a
+        dv = vt.take(b, axis=1) - vt.take(a, axis=1)
+        if params.planar:
+            r[2] = 0.0
+            dv[2] = 0.0
+        dist = np.sqrt(np.einsum("de,de->e", r, r))
+        # Separation along -r/|r|: its coefficient on r, zero for coincident agents.
+        inv = np.where(dist > EPS_M, -1.0 / np.maximum(dist, EPS_M), 0.0)
+        # The term a sees from b; b sees both with r and dv reversed.
+        toward = r * params.k_coh + dv * params.k_ali
+        apart = r * inv
+        steer_t, away_t = np.empty((3, n)), np.empty((3, n))
+        for axis in range(3):
+            steer_t[axis] = np.bincount(a, toward[axis], minlength=n)
+            away_t[axis] = np.bincount(a, apart[axis], minlength=n)
+            if mutual:
+                steer_t[axis] -= np.bincount(b, toward[axis], minlength=n)
+                away_t[axis] -= np.bincount(b, apart[axis], minlength=n)
+        steer, away = steer_t.T, away_t.T
+        count = np.bincount(a, minlength=n) + np.bincount(b, minlength=n) if mutual else np.bincount(a, minlength=n)
+    pull = None
     if leader is not None and params.k_mig > 0:
-        acc += params.k_mig * (pos[leader] - pos) * ([1.0, 1.0, 0.0] if params.planar else 1.0)
-    if leader is not None:
-        acc[leader] = 0.0
-    return acc, a, b, mutual
-
-
-def _neighbour_terms(
-    pos: np.ndarray,
-    vel: np.ndarray,
-    params: ReynoldsParams,
-    k_sep: np.ndarray | float | None,
-    a: np.ndarray,
-    b: np.ndarray,
-    mutual: bool,
-) -> np.ndarray:
-    n = pos.shape[0]
-    pt, vt = np.ascontiguousarray(pos.T), np.ascontiguousarray(vel.T)
-    r = pt.take(b, axis=1) - pt.take(a, axis=1)  # r_ab = p_b - p_a
-    dv = vt.take(b, axis=1) - vt.take(a, axis=1)
-    if params.planar:
-        r[2] = 0.0
-        dv[2] = 0.0
-    dist = np.sqrt(np.einsum("de,de->e", r, r))
-    # Separation along -r/|r|: its coefficient on r, zero for coincident agents.
-    inv = np.where(dist > EPS_M, -1.0 / np.maximum(dist, EPS_M), 0.0)
-    ks = np.asarray(params.k_sep if k_sep is None else k_sep, dtype=float)
-    one_ks = ks.ndim == 0
-    # The term a sees from b; b sees the same with r and dv reversed (and its own k_sep).
-    term_a = r * (params.k_coh + (ks if one_ks else np.broadcast_to(ks, (n,)).take(a)) * inv) + params.k_ali * dv
-    total = np.empty((3, n))
-    if mutual:
-        term_b = term_a if one_ks else r * (params.k_coh + np.broadcast_to(ks, (n,)).take(b) * inv) + params.k_ali * dv
-        for axis in range(3):
-            total[axis] = np.bincount(a, term_a[axis], minlength=n) - np.bincount(b, term_b[axis], minlength=n)
-        count = np.bincount(a, minlength=n) + np.bincount(b, minlength=n)
-    else:
-        for axis in range(3):
-            total[axis] = np.bincount(a, term_a[axis], minlength=n)
-        count = np.bincount(a, minlength=n)
-    return total.T / np.maximum(count, 1)[:, None]
+        pull = params.k_mig * (pos[leader] - pos) * ([1.0, 1.0, 0.0] if params.planar else 1.0)
+    return RuleTerms(params, steer, away, count, pull, leader, (a, b), mutual)
 
 
 def velocity_commands(vel: np.ndarray, acc: np.ndarray, dt: float, params: ReynoldsParams) -> np.ndarray:
     """Integrate clamped accelerations into clamped velocity commands."""
-    a_norm = np.linalg.norm(acc, axis=1, keepdims=True)
+    a_norm = np.sqrt(np.einsum("nd,nd->n", acc, acc))[:, None]
     acc = acc * np.minimum(1.0, params.max_accel_mps2 / np.maximum(a_norm, 1e-12))
     out = vel + acc * dt
-    speed = np.linalg.norm(out, axis=1, keepdims=True)
+    speed = np.sqrt(np.einsum("nd,nd->n", out, out))[:, None]
     return out * np.minimum(1.0, params.max_speed_mps / np.maximum(speed, 1e-12))
 
 

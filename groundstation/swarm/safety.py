@@ -65,13 +65,25 @@ def _bound_box(
     ahead = pos + brake
     over_hi = ahead > hi
     under_lo = ahead < lo
-    out = cmd.copy()
-    out = np.where(over_hi & (out > 0), 0.0, out)
-    out = np.where(under_lo & (out < 0), 0.0, out)
+    out = np.where((over_hi & (cmd > 0)) | (under_lo & (cmd < 0)), 0.0, cmd)
     # Outside already: come back at least at the push speed (faster if so commanded).
-    out = np.where(pos > hi, np.minimum(out, -limits.push_gain_per_s * (pos - hi)), out)
-    out = np.where(pos < lo, np.maximum(out, limits.push_gain_per_s * (lo - pos)), out)
+    above, below = pos > hi, pos < lo
+    if above.any():
+        out = np.where(above, np.minimum(out, -limits.push_gain_per_s * (pos - hi)), out)
+    if below.any():
+        out = np.where(below, np.maximum(out, limits.push_gain_per_s * (lo - pos)), out)
     return out
+
+
+@functools.lru_cache(maxsize=16)
+def _band(limits: SafetyLimits) -> tuple[np.ndarray, np.ndarray]:
+    """The geofence box with the altitude band folded in: its low and high corners."""
+    lo = np.array(limits.fence_min_enu_m, dtype=float)
+    hi = np.array(limits.fence_max_enu_m, dtype=float)
+    lo[2] = max(lo[2], limits.altitude_floor_m)
+    hi[2] = min(hi[2], limits.altitude_ceiling_m)
+    lo.flags.writeable = hi.flags.writeable = False
+    return lo, hi
 
 
 DENSE_MAX_POINTS = 48  # up to this many vehicles and obstacle points, every pair is checked
@@ -100,52 +112,61 @@ def _spread_from_mean(v: np.ndarray, m: int) -> np.ndarray:
     return out * (1 + 1e-9) + 1e-9
 
 
-def _separate(
-    out: np.ndarray,
-    vel: np.ndarray,
-    others: np.ndarray,
-    n: int,
-    keep_of: np.ndarray,
-    limits: SafetyLimits,
-    report: SafetyReport,
-    touched: np.ndarray,
-) -> np.ndarray:
-    """Remove the closing speed between vehicles (rows < n of ``others``) and static points
-    (rows >= n) that braking could no longer absorb before d_keep, and push apart pairs already
-    inside it. Marks the vehicles it corrected in ``touched``.
+@dataclass(frozen=True)
+class _Pairs:
+    """Pair geometry from telemetry alone: which pairs are looked at and how much closing speed
+    each can still take (before the commands are known)."""
 
-    Per-pair vectors are held axis-major, ``(3, pairs)``, so every numpy operation runs over a
-    long contiguous row (a trailing axis of length 3 makes numpy crawl).
-    """
+    i: np.ndarray
+    j: np.ndarray
+    static_j: np.ndarray  # j is an obstacle: it does not move, and i takes the whole correction
+    unit: np.ndarray  # (3, pairs) r / |r|
+    allowed: np.ndarray  # closing speed that braking can still absorb
+    too_close: np.ndarray
+    push: np.ndarray
+    share_i: np.ndarray | float
+    closest_m: float
+
+
+@dataclass(frozen=True)
+class Scene:
+    """What the safety layer needs from telemetry, prepared before the commands are: a control
+    tick computes it ahead of reading the operator's input (:func:`prepare`)."""
+
+    pos: np.ndarray
+    vel: np.ndarray
+    others: np.ndarray  # vehicles, then static obstacle points
+    keep_of: np.ndarray  # clearance each point keeps
+    fastest_vel: float  # of the vehicles' measured speeds
+    pairs: _Pairs | None  # every pair, when there are few points (else found once commands are known)
+
+
+def prepare(pos: np.ndarray, vel: np.ndarray, limits: SafetyLimits, obstacles: np.ndarray | None = None,
+            obstacle_keep_m: np.ndarray | None = None) -> Scene:  # fmt: skip
+    """The telemetry half of :func:`apply` (positions, velocities, obstacles)."""
+    n = pos.shape[0]
+    others = pos if obstacles is None or len(obstacles) == 0 else np.vstack([pos, obstacles])
     m = others.shape[0]
-    speed_cmd = np.sqrt(np.einsum("nd,nd->n", out, out))
-    speed_vel = np.sqrt(np.einsum("nd,nd->n", vel, vel))
-    # No pair can close faster by command than twice the fastest vehicle (by command or motion).
-    fastest = min(limits.max_speed_mps, float(max(speed_cmd.max(), speed_vel.max())))
-    # A pair needs attention when it is too close or when the closing speed that braking can
-    # still absorb in its free distance (``allowed`` below) is under 2 * fastest, i.e. when the
-    # free distance is under ``free_max``. The free distance is the gap less d_keep less what the
-    # closing motion now covers in the response time, and two velocities close at most at the
-    # sum of their distances from any common velocity (the mean here; static points have zero
-    # velocity), so no pair beyond ``reach`` can need attention and the KD-tree query stops there.
-    if m <= DENSE_MAX_POINTS:
+    keep_of = np.full(m, limits.min_separation_m)
+    if m > n and obstacle_keep_m is not None:
+        keep_of[n:] = obstacle_keep_m
+    fastest_vel = float(np.sqrt(np.einsum("nd,nd->n", vel, vel)).max()) if n else 0.0
+    pairs = None
+    if m <= DENSE_MAX_POINTS and m >= 2 and n >= 1:
         i, j = _all_pairs(n, m)  # a handful of vehicles: every pair, no tree to build
-    else:
-        free_max = max((2 * fastest) ** 2 / (2 * limits.max_accel_mps2), fastest * limits.horizon_s)
-        spread_vel = _spread_from_mean(vel, m)
-        reach = float(keep_of.max()) + limits.margin_m + 2 * float(spread_vel.max()) * limits.response_s + free_max
-        pairs = kd_tree(others).query_pairs(reach * (1 + 1e-9) + 1e-9, output_type="ndarray")
-        if len(pairs) and m > n:
-            pairs = pairs.take(np.nonzero(pairs[:, 0] < n)[0], axis=0)  # i < j: obstacle pairs have i >= n
-        i = np.ascontiguousarray(pairs[:, 0], dtype=np.intp)
-        j = np.ascontiguousarray(pairs[:, 1], dtype=np.intp)
-    if len(i) == 0:
-        return out
-    static_j = j >= n  # an obstacle does not move: agent i takes the whole correction
+        pairs = _pair_geometry(others, vel, n, keep_of, limits, i, j)
+    return Scene(pos, vel, others, keep_of, fastest_vel, pairs)
+
+
+def _pair_geometry(others: np.ndarray, vel: np.ndarray, n: int, keep_of: np.ndarray, limits: SafetyLimits,
+                   i: np.ndarray, j: np.ndarray) -> _Pairs:  # fmt: skip
+    """Per-pair vectors are held axis-major, ``(3, pairs)``, so every numpy operation runs over a
+    long contiguous row (a trailing axis of length 3 makes numpy crawl)."""
+    m = others.shape[0]
+    static_j = j >= n
     at = np.ascontiguousarray(others.T)
     r = at.take(j, axis=1) - at.take(i, axis=1)
     dist = np.sqrt(np.einsum("de,de->e", r, r))
-    report.closest_m = float(dist.min())
     inv_dist = 1.0 / np.maximum(dist, 1e-9)
     moving = np.zeros((3, m))  # velocities of vehicles, then static points (zero)
     moving[:, :n] = vel.T
@@ -160,11 +181,50 @@ def _separate(
     room = np.maximum(dist - d_keep - np.maximum(closing_now, 0.0) * limits.response_s, 0.0)
     allowed = np.minimum(np.sqrt(2 * limits.max_accel_mps2 * room), room / limits.horizon_s * 2)
     too_close = dist < d_keep
+    push = np.where(too_close, limits.push_gain_per_s * (d_keep - dist), 0.0)
+    closest = float(dist.min()) if len(dist) else float("inf")
+    return _Pairs(i, j, static_j, r * inv_dist, allowed, too_close, push, share_i, closest)
+
+
+def _separate(out: np.ndarray, scene: Scene, n: int, limits: SafetyLimits, report: SafetyReport,
+              touched: np.ndarray) -> np.ndarray:  # fmt: skip
+    """Remove the closing speed between vehicles (rows < n of ``scene.others``) and static points
+    (rows >= n) that braking could no longer absorb before d_keep, and push apart pairs already
+    inside it. Marks the vehicles it corrected in ``touched``.
+    """
+    others, vel, keep_of = scene.others, scene.vel, scene.keep_of
+    m = others.shape[0]
+    speed_cmd = np.sqrt(np.einsum("nd,nd->n", out, out))
+    # No pair can close faster by command than twice the fastest vehicle (by command or motion).
+    fastest = min(limits.max_speed_mps, max(float(speed_cmd.max()), scene.fastest_vel))
+    # A pair needs attention when it is too close or when the closing speed that braking can
+    # still absorb in its free distance (``allowed`` below) is under 2 * fastest, i.e. when the
+    # free distance is under ``free_max``. The free distance is the gap less d_keep less what the
+    # closing motion now covers in the response time, and two velocities close at most at the
+    # sum of their distances from any common velocity (the mean here; static points have zero
+    # velocity), so no pair beyond ``reach`` can need attention and the KD-tree query stops there.
+    pairs = scene.pairs
+    if pairs is None:
+        free_max = max((2 * fastest) ** 2 / (2 * limits.max_accel_mps2), fastest * limits.horizon_s)
+        spread_vel = _spread_from_mean(vel, m)
+        reach = float(keep_of.max()) + limits.margin_m + 2 * float(spread_vel.max()) * limits.response_s + free_max
+        found = kd_tree(others).query_pairs(reach * (1 + 1e-9) + 1e-9, output_type="ndarray")
+        if len(found) and m > n:
+            found = found.take(np.nonzero(found[:, 0] < n)[0], axis=0)  # i < j: obstacle pairs have i >= n
+        i = np.ascontiguousarray(found[:, 0], dtype=np.intp)
+        j = np.ascontiguousarray(found[:, 1], dtype=np.intp)
+        if len(i) == 0:
+            return out
+        pairs = _pair_geometry(others, vel, n, keep_of, limits, i, j)
+    i, j, static_j, share_i, push = pairs.i, pairs.j, pairs.static_j, pairs.share_i, pairs.push
+    if len(i) == 0:
+        return out
+    report.closest_m = pairs.closest_m
     # Pairs that no command within the speed limit could bring too close drop out here (they
     # may close at any speed).
-    allowed[~too_close & (allowed >= 2 * fastest)] = np.inf
-    push = np.where(too_close, limits.push_gain_per_s * (d_keep - dist), 0.0)
+    allowed = np.where(~pairs.too_close & (pairs.allowed >= 2 * fastest), np.inf, pairs.allowed)
     acted = np.zeros(len(i), dtype=bool)
+    moving = np.zeros((3, m))  # commands of vehicles, then static points (zero)
     moving[:, :n] = out.T
     # A few Jacobi passes: one vehicle's correction can close it on a third.
     #
@@ -177,7 +237,7 @@ def _separate(
     rebase = screen = len(i) >= SCREEN_MIN_PAIRS
     if not screen:  # few pairs: every pass looks at all of them
         cand, ic, jc, ac, share_ic = np.arange(len(i)), i, j, allowed, share_i
-        uc = r * inv_dist
+        uc = pairs.unit
     for k in range(8):
         if rebase:
             base = moving[:, :n].copy()
@@ -191,7 +251,7 @@ def _separate(
                 can |= push > 0.0
             cand = np.nonzero(can)[0]
             ic, jc, ac = i.take(cand), j.take(cand), allowed.take(cand)
-            uc = r.take(cand, axis=1) * inv_dist.take(cand)
+            uc = pairs.unit.take(cand, axis=1)
             share_ic = share_i if isinstance(share_i, float) else share_i.take(cand)
             rebase = False
         closing_cmd = np.einsum("de,de->e", moving.take(ic, axis=1) - moving.take(jc, axis=1), uc)
@@ -213,9 +273,10 @@ def _separate(
         if screen:
             moved = moving[:, :n] - base
             rebase = 2.0 * float(np.sqrt(np.einsum("dn,dn->n", moved, moved).max())) >= slack
-    report.separation += int(acted.sum())
-    touched[i[acted]] = True
-    touched[j[acted & ~static_j]] = True
+    if acted.any():
+        report.separation += int(acted.sum())
+        touched[i[acted]] = True
+        touched[j[acted & ~static_j]] = True
     return np.ascontiguousarray(moving[:, :n].T)
 
 
@@ -230,12 +291,16 @@ def apply(
     leader_ok: bool = True,
     obstacles: np.ndarray | None = None,
     obstacle_keep_m: np.ndarray | None = None,
+    scene: Scene | None = None,
 ) -> tuple[np.ndarray, SafetyReport]:
     """Safe velocity commands ``(N, 3)`` (ENU) for commanded ``cmd``; ``pos``/``vel`` are telemetry.
 
     ``obstacles`` are static points (lost vehicles' last positions, the nearest points of walls
     and gate frames); each keeps ``obstacle_keep_m`` (default min_separation_m) of clearance.
+    ``scene``: :func:`prepare` of the same telemetry and obstacles, made ahead (else made here).
     """
+    if scene is None:
+        scene = prepare(pos, vel, limits, obstacles, obstacle_keep_m)
     report = SafetyReport()
     n = pos.shape[0]
     out = np.array(cmd, dtype=float)
@@ -247,10 +312,7 @@ def apply(
         out[:] = 0.0
 
     # Geofence box and altitude band.
-    lo = np.array(limits.fence_min_enu_m, dtype=float)
-    hi = np.array(limits.fence_max_enu_m, dtype=float)
-    lo[2] = max(lo[2], limits.altitude_floor_m)
-    hi[2] = min(hi[2], limits.altitude_ceiling_m)
+    lo, hi = _band(limits)
     bounded = _bound_box(pos, vel, out, lo, hi, limits)
     changed = np.abs(bounded - out) > 1e-8 + 1e-5 * np.abs(out)  # not np.isclose (same test, a tenth the cost)
     report.fence += int(changed[:, :2].any(axis=1).sum())
@@ -259,21 +321,17 @@ def apply(
 
     # Separation, predictive: pairs (and lost vehicles' last positions) that could meet.
     touched = np.zeros(n, dtype=bool)
-    others = pos if obstacles is None or len(obstacles) == 0 else np.vstack([pos, obstacles])
-    m = others.shape[0]
-    keep_of = np.full(m, limits.min_separation_m)
-    if m > n and obstacle_keep_m is not None:
-        keep_of[n:] = obstacle_keep_m
-    if m >= 2 and n >= 1:
-        out = _separate(out, vel, others, n, keep_of, limits, report, touched)
+    if scene.others.shape[0] >= 2 and n >= 1:
+        out = _separate(out, scene, n, limits, report, touched)
 
     # Speed, then acceleration (change of command).
-    speed = np.linalg.norm(out, axis=1)
+    speed = np.sqrt(np.einsum("nd,nd->n", out, out))
     fast = speed > limits.max_speed_mps
-    report.speed += int(fast.sum())
-    out[fast] *= (limits.max_speed_mps / speed[fast])[:, None]
+    if fast.any():
+        report.speed += int(fast.sum())
+        out[fast] *= (limits.max_speed_mps / speed[fast])[:, None]
     step = out - prev_cmd
-    step_norm = np.linalg.norm(step, axis=1)
+    step_norm = np.sqrt(np.einsum("nd,nd->n", step, step))
     max_step = limits.max_accel_mps2 * dt
     # Separation corrections and a hold (stop now) are never slowed down by the ramp.
     jerky = (step_norm > max_step) & ~touched & (not report.held)

@@ -191,6 +191,6 @@ def test_loop_holds_without_crashing_when_every_vehicle_is_lost():
 
     fleet = _LostFleet()
     loop = SwarmLoop(fleet, [1, 2, 3], lambda now: DofCommand(y=1.0, t_s=now))  # type: ignore[arg-type]
-    for k in range(5):
-        loop.tick(k * 0.02)
+    for _ in range(5):
+        loop.tick()
     assert loop.stats.holds == 5 and fleet.sent == 0

@@ -109,18 +109,15 @@ def test_safety_layer_matches_the_reference(seed: int, path: str):
     got, report = safety.apply(pos, vel, cmd, prev, 0.02, limits, **kw)
     want = reference.apply(pos, vel, cmd, prev, 0.02, limits, **kw)
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+    # The telemetry half made ahead (as a control tick does, before it reads the input): the same.
+    scene = safety.prepare(pos, vel, limits, obstacles, keep)
+    ahead, report_ahead = safety.apply(pos, vel, cmd, prev, 0.02, limits, input_age_s=kw["input_age_s"], scene=scene)
+    np.testing.assert_array_equal(ahead, got)
+    assert report_ahead == report
     if n + (0 if obstacles is None else 3) >= 2 and not report.held:
-        bounded = safety._bound_box(pos, vel, cmd, *_band(limits), limits)
+        bounded = safety._bound_box(pos, vel, cmd, *safety._band(limits), limits)
         _, _, acted = reference.separation(pos, vel, bounded, limits, obstacles, keep)
         assert report.separation == acted
-
-
-def _band(limits: safety.SafetyLimits) -> tuple[np.ndarray, np.ndarray]:
-    lo = np.array(limits.fence_min_enu_m, dtype=float)
-    hi = np.array(limits.fence_max_enu_m, dtype=float)
-    lo[2] = max(lo[2], limits.altitude_floor_m)
-    hi[2] = min(hi[2], limits.altitude_ceiling_m)
-    return lo, hi
 
 
 def test_dense_swarm_separation_matches_the_reference(path: str):
