@@ -69,7 +69,8 @@ def parser() -> OneLineParser:
     return p
 
 
-def _source(spec: str, nuisance: str, seed: int) -> SessionSource:
+def session_source(spec: str, nuisance: str = "mild", seed: int = 1) -> SessionSource:
+    """The hand source of a calibration session for ``--input SPEC`` (ValueError: one line, why not)."""
     from groundstation.calibration.session import SyntheticSource
     from groundstation.hands.sources.synthetic import PRESETS, preset
 
@@ -149,7 +150,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         _saved(path, models, out)
         return 0
     try:
-        source = _source(args.input, args.nuisance, args.seed)
+        source = session_source(args.input, args.nuisance, args.seed)
     except ValueError as e:
         p.error(str(e))
     replayed = getattr(source, "recording", None)

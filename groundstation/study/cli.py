@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from groundstation.cliutil import OneLineParser
+
+if TYPE_CHECKING:
+    from groundstation.study.spec import Study
 
 
 def _parser() -> OneLineParser:
@@ -16,7 +21,10 @@ def _parser() -> OneLineParser:
     run = sub.add_parser("run", help="fly a participant's unfinished trials in their order")
     run.add_argument("study", type=Path, metavar="STUDY.yaml")
     run.add_argument("--participant", required=True, metavar="P")
-    run.add_argument("--headless", action="store_true", help="no TUI (the only mode so far)")
+    run.add_argument("--headless", action="store_true",
+                     help="no screen: models fly every condition (default: the study app in the terminal)")  # fmt: skip
+    run.add_argument("--input", metavar="SPEC",
+                     help="the study app's hand tracker for a person's hands: leap, camera, replay:FILE")  # fmt: skip
     run.add_argument("--trials", type=int, metavar="N", help="stop after N trials (the rest wait for the next run)")
     run.add_argument("--output", type=Path, metavar="DIR", help="the study folder (default: the study file's output)")
     run.add_argument("--profiles-dir", type=Path, metavar="DIR",
@@ -76,7 +84,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         # run
         if not args.headless:
-            p.error("only --headless study runs exist so far (the TUI pause screen is not built)")
+            return _screen(study, args, p)
+        if args.input is not None:
+            p.error("argument --input: for the study app (headless runs fly models)")
         if args.trials is not None and args.trials < 1:
             p.error(f"argument --trials: expected at least 1, got {args.trials}")
         from groundstation.study.run import run_participant
@@ -100,3 +110,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (StudyError, ConfigError) as exc:
         sys.stderr.write(f"gs study: error: {exc}\n")
         return 2
+
+
+def _screen(study: Study, args: argparse.Namespace, p: OneLineParser) -> int:
+    """The study app: pause screen, calibration, trials in the flight screen, questionnaire."""
+    from groundstation.calibration.profile import profiles_dir
+    from groundstation.course.course import load_course
+    from groundstation.study.screen_trial import hand_input
+    from groundstation.study.spec import course_argument
+    from groundstation.tui.flyscreen import check_input
+
+    if args.trials is not None:
+        p.error("argument --trials: for --headless runs (the study app stops whenever the operator quits)")
+    study.participant(args.participant)
+    load_course(course_argument(study))  # a bad course is refused before the screen opens
+    hands = hand_input(study, args.participant, args.input)
+    if hands is not None:
+        problem = check_input(hands, True)
+        if problem is not None:
+            p.error(problem)
+    if not (sys.stdin.isatty() and sys.stdout.isatty()):
+        p.error("the study app needs a terminal (--headless flies the trials with models)")
+    from groundstation.tui.study_screen import run_study
+
+    app = run_study(study, args.participant, profiles_dir(str(args.profiles_dir) if args.profiles_dir else None),
+                    args.input)  # fmt: skip
+    left = [t.name for t in app.order if not app.folder.is_finished(args.participant, t)]
+    sys.stdout.write(f"{args.participant}: unfinished: {', '.join(left) or 'none'}"
+                     f"{'' if app.folder.answers(args.participant) is None else '; answers stored'}\n")  # fmt: skip
+    return 0

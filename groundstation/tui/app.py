@@ -98,11 +98,11 @@ class FlightApp(App[None]):
         {"up", "down", "left", "right", "w", "a", "s", "d", "r", "f", "q", "e"}
     )
 
-    def __init__(self, setup: Callable[[], Awaitable[Session]], clock: Callable[[], float],
+    def __init__(self, setup: Callable[[], Awaitable[Session]] | None, clock: Callable[[], float],
                  teardown: Callable[[], Awaitable[None]] | None = None,
                  calibrator: Callable[[SessionSource], CalibrationRun] | None = None) -> None:  # fmt: skip
         super().__init__()
-        self._setup = setup
+        self._setup = setup  # None: a subclass starts its sessions itself (the study app, per trial)
         self.calibrator = calibrator  # makes a calibration run of the operator's profile from a hand source
         self._teardown = teardown
         self.clock = clock
@@ -124,10 +124,11 @@ class FlightApp(App[None]):
         yield Footer()
 
     async def on_mount(self) -> None:
-        self.query_one("#alerts", AlertLog).write("connecting...")
-        self.session = await self._setup()
-        await self.session.start()
         self.set_interval(REFRESH_S, self.refresh_view)
+        if self._setup is not None:
+            self.query_one("#alerts", AlertLog).write("connecting...")
+            self.session = await self._setup()
+            await self.session.start()
 
     def refresh_view(self) -> None:
         if self.session is None:

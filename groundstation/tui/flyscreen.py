@@ -11,7 +11,7 @@ With hands, the operator's profile maps them to DoF commands; any flying key tak
 from __future__ import annotations
 
 import asyncio
-from collections.abc import Callable, Sequence
+from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from groundstation.link.fleet import Fleet
     from groundstation.tui.app import FlightApp
     from groundstation.tui.session import FlightSession
-    from groundstation.tui.threaded import SessionThread
+    from groundstation.tui.threaded import SessionThread, ThreadedSession
 
 INPUTS = "keyboard, synthetic[:PRESET], replay:FILE, leap, camera"
 
@@ -145,15 +145,33 @@ class Built:
             self.launch.stop()
 
 
-def build(opts: ScreenOptions) -> Built:
-    """Start the SITL (if asked) and make the screen; the fleet and session start with the screen."""
+@dataclass
+class Prepared:
+    """A flight's pieces before any screen: how a screen starts its session and what to clean up."""
+
+    setup: Callable[[], Awaitable[ThreadedSession]]
+    teardown: Callable[[], Awaitable[None]]
+    fleet: Fleet
+    sessions: dict[str, FlightSession]
+    thread: SessionThread
+    launch: SitlLaunch | None
+
+    def cleanup(self) -> None:
+        self.thread.stop()
+        if self.launch is not None and self.launch.proc.poll() is None:
+            self.launch.stop()
+
+
+def prepare(opts: ScreenOptions, make: Callable[..., FlightSession] | None = None) -> Prepared:
+    """Start the SITL (if asked); the fleet and the session (made by ``make``, with the arguments
+    of :class:`FlightSession`) start on their own thread when a screen calls ``setup``."""
     from groundstation.flight.fly import course_limits
     from groundstation.flight.sitl_launch import SITL_ORIGIN, launch_sitl
     from groundstation.link.fleet import Fleet, FleetConfig
-    from groundstation.tui.app import FlightApp
     from groundstation.tui.session import FlightSession
     from groundstation.tui.threaded import SessionThread, ThreadedSession
 
+    make_flight = make or FlightSession
     launch = None
     if opts.drones:
         launch = launch_sitl(opts.drones, opts.autopilot, opts.sitl_speed,
@@ -177,8 +195,8 @@ def build(opts: ScreenOptions) -> Built:
                                        modes)  # fmt: skip
         tlog = str(fleet.tlog.path) if fleet.tlog is not None else None
         alt = opts.course.start_altitude_m if opts.course is not None else 4.0
-        session = FlightSession(fleet, ids, opts.course, opts.mapper if source is not None else None, source, clutch,
-                                takeoff_alt_m=alt, tlog=tlog)  # fmt: skip
+        session = make_flight(fleet, ids, opts.course, opts.mapper if source is not None else None, source, clutch,
+                              takeoff_alt_m=alt, tlog=tlog)  # fmt: skip
         session.loop.limits = course_limits(opts.course, fleet, ids)
         holder["session"] = session
         if source is not None:
@@ -202,7 +220,15 @@ def build(opts: ScreenOptions) -> Built:
         if launch is not None:
             launch.stop()
 
-    return Built(FlightApp(setup, fleet.now, teardown, calibrator(opts)), holder, thread, launch)
+    return Prepared(setup, teardown, fleet, holder, thread, launch)
+
+
+def build(opts: ScreenOptions) -> Built:
+    """Start the SITL (if asked) and make the screen; the fleet and session start with the screen."""
+    from groundstation.tui.app import FlightApp
+
+    p = prepare(opts)
+    return Built(FlightApp(p.setup, p.fleet.now, p.teardown, calibrator(opts)), p.sessions, p.thread, p.launch)
 
 
 def calibrator(opts: ScreenOptions) -> Callable[[SessionSource], CalibrationRun] | None:
