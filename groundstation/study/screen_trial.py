@@ -29,6 +29,7 @@ FLOWN_BY = {
 }
 HAND_RECORDING = "input.jsonl.gz"
 DOF_RECORDING = "input-dof.jsonl.gz"
+TRACKERS = ("leap", "camera", "replay")
 
 
 @dataclass(frozen=True)
@@ -55,9 +56,10 @@ def hand_input(study: Study, pid: str, given: str | None) -> str | None:
     participant = study.participant(pid)
     if participant.synthetic is not None:
         return f"synthetic:{participant.synthetic}"
-    if given is None:
+    if given is None or given.partition(":")[0] not in TRACKERS:
+        got = "" if given is None else f", got {given!r}"
         raise StudyError(f"argument --input: {pid}'s hand trials need a hand tracker "
-                         "(--input leap, camera or replay:FILE)")  # fmt: skip
+                         f"(--input leap, camera or replay:FILE{got})")  # fmt: skip
     return given
 
 

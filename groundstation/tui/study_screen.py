@@ -375,4 +375,3 @@ def run_study(study: Study, pid: str, profiles: Path, hands: str | None) -> Stud
     finally:
         app.cleanup()
     return app
-

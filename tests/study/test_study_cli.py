@@ -59,7 +59,13 @@ def test_order_and_answer(tmp_path: Path, capsys: pytest.CaptureFixture[str]):
 
 
 @pytest.mark.parametrize("argv, expected", [
-    (["run", "{study}", "--participant", "P01"], "only --headless study runs exist so far"),
+    (["run", "{study}", "--participant", "P01"], "P01's hand trials need a hand tracker (--input leap, camera"),
+    (["run", "{study}", "--participant", "P01", "--input", "keyboard"], "hand tracker (--input leap, camera or "
+                                                                        "replay:FILE, got 'keyboard')"),
+    (["run", "{study}", "--participant", "P01", "--input", "replay:{study}"], "study.yaml"),
+    (["run", "{keys}", "--participant", "P01"], "the study app needs a terminal (--headless flies"),
+    (["run", "{keys}", "--participant", "P01", "--trials", "1"], "--trials: for --headless runs"),
+    (["run", "{study}", "--participant", "P01", "--headless", "--input", "leap"], "--input: for the study app"),
     (["run", "{study}", "--participant", "P01", "--headless", "--trials", "0"], "--trials: expected at least 1"),
     (["run", "{study}", "--participant", "P09", "--headless"], "no participant 'P09'"),
     (["answer", "{study}", "--participant", "P01", "Q1"], "expected Q1=hand"),
@@ -70,6 +76,8 @@ def test_refusals_are_one_line(tmp_path: Path, argv: list[str], expected: str, c
     files = {"study": str(write_study(tmp_path))}
     text = (tmp_path / "study.yaml").read_text().replace("course: gates4", "course: nowhere.yaml")
     files["bad_course"] = str(write_study(tmp_path, text, "bad.yaml"))
+    keys = (tmp_path / "study.yaml").read_text().replace("input: hand", "input: keyboard")
+    files["keys"] = str(write_study(tmp_path, keys, "keys.yaml"))
     with pytest.raises(SystemExit) as e:
         code = gs_main(["study", *(a.format(**files) for a in argv)])
         raise SystemExit(code)
