@@ -1,4 +1,5 @@
-"""SVG snapshots of the flight and calibration screens at 80x24 and 160x48, from fixed scenes.
+"""SVG snapshots of the flight and calibration screens at 80x24 and 160x48, and of the study's
+pause and questionnaire screens at 80x24, from fixed scenes.
 
 A change in layout shows up as a failed comparison with the stored SVG
 (``tests/__snapshots__/``); after a deliberate change, review the report and refresh with
@@ -18,6 +19,7 @@ from groundstation.calibration.schedule import Schedule
 from groundstation.hands.sources.synthetic import preset, record_session
 from groundstation.tui.app import FlightApp
 from groundstation.tui.calibrate import CalibrationApp
+from groundstation.tui.study_screen import StudyApp
 from groundstation.tui.view import FlightView, VehicleRow
 
 SIZES = [(80, 24), (160, 48)]
@@ -166,3 +168,26 @@ def test_fixed_results_are_the_ones_the_snapshot_shows():
     assert run.models is not None
     assert {d: m.mode for d, m in run.models.items()} == dict.fromkeys("xyzs", "position")
     assert all(np.isfinite(m.quality.get("r2_cv", np.nan)) for m in run.models.values())
+
+
+def _study_app(tmp_path, finished: int) -> StudyApp:
+    """The study app of tests/test_tui_study.py's study, ``finished`` trials of S1 done."""
+    from tests.test_tui_study import Flights, _prefill, _study
+
+    study = _study(tmp_path)
+    _prefill(study, "S1", finished)
+    return StudyApp(study, "S1", tmp_path / "profiles", fly=Flights())
+
+
+def test_study_pause_screen(snap_compare, tmp_path):
+    assert snap_compare(_study_app(tmp_path, 2), terminal_size=(80, 24), run_before=_settle)
+
+
+def test_study_questionnaire_screen(snap_compare, tmp_path):
+    async def open_questionnaire(pilot) -> None:
+        await _settle(pilot)
+        await pilot.press("a")
+        await pilot.pause(0.3)
+        await pilot.wait_for_scheduled_animations()
+
+    assert snap_compare(_study_app(tmp_path, 4), terminal_size=(80, 24), run_before=open_questionnaire)

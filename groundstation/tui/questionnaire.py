@@ -24,12 +24,13 @@ from groundstation.tui.app import Confirm
 class QuestionnaireScreen(Screen[bool]):
     DEFAULT_CSS = """
     QuestionnaireScreen > VerticalScroll { padding: 0 2; }
-    QuestionnaireScreen .question { margin-top: 1; text-style: bold; }
+    QuestionnaireScreen .question { margin-top: 1; text-style: bold; width: 1fr; }
     QuestionnaireScreen #q-error { color: $error; margin-top: 1; }
     """
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("ctrl+s", "store", "store answers", priority=True),
         Binding("escape", "leave", "back (nothing stored)"),
+        Binding("ctrl+q", "quit_study", "quit", show=False),
     ]
 
     def __init__(self, study: Study, pid: str, folder: StudyFolder) -> None:
@@ -47,10 +48,10 @@ class QuestionnaireScreen(Screen[bool]):
                 yield Label(f"{q.id}. {q.text}", classes="question")
                 if q.choices is not None:
                     value = before.get(q.id)
-                    yield Select([(c, c) for c in q.choices], prompt="choose one", id=f"answer-{q.id}",
+                    yield Select([(c, c) for c in q.choices], prompt="choose one", id=f"answer-{q.id}", compact=True,
                                  value=value if value in q.choices else Select.NULL)  # fmt: skip
                 else:
-                    yield Input(before.get(q.id, ""), placeholder="your answer", id=f"answer-{q.id}")
+                    yield Input(before.get(q.id, ""), placeholder="your answer", id=f"answer-{q.id}", compact=True)
             yield Label("", id="q-error")
         yield Footer()
 
@@ -99,3 +100,6 @@ class QuestionnaireScreen(Screen[bool]):
 
     def action_leave(self) -> None:
         self.dismiss(False)
+
+    def action_quit_study(self) -> None:
+        self.app.exit()

@@ -102,6 +102,7 @@ class PauseScreen(Screen[None]):
         Binding("enter", "start", "start trial"),
         Binding("a", "answer", "questionnaire"),
         Binding("q", "quit_study", "quit"),
+        Binding("ctrl+q", "quit_study", "quit", show=False),
     ]
 
     class Start(Message):

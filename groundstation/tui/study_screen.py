@@ -106,7 +106,15 @@ def screen_flight(req: FlightRequest) -> Flight:
 
 class StudyApp(FlightApp):
     TITLE = "gs study"
-    BINDINGS: ClassVar[list[BindingType]] = [Binding("e", "end_trial", "end trial")]
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("e", "end_trial", "end trial"),
+        Binding("ctrl+q", "quit_safely", "abandon trial", priority=True),
+    ]
+    # Keys of the flight screen: off (and out of the footer) while no trial flies, so that the
+    # study's own screens get them (ctrl+q quits there, tab moves between questions).
+    FLIGHT_ACTIONS: ClassVar[frozenset[str]] = frozenset(
+        {"takeoff", "land", "rtl", "hold", "switch", "select", "calibrate", "kill", "end_trial", "quit_safely"}
+    )
 
     def __init__(self, study: Study, pid: str, profiles: Path, hands: str | None = None,
                  fly: FlyFunction = screen_flight) -> None:  # fmt: skip
@@ -342,16 +350,13 @@ class StudyApp(FlightApp):
         if self.session is not None:
             self.session.alert("calibration: between trials only (the pause screen calibrates a missing profile)")
 
-    async def action_quit_safely(self) -> None:
-        from groundstation.tui.calibrate import CalibrationScreen
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        if action in self.FLIGHT_ACTIONS:
+            return self.flight is not None
+        return True
 
-        if isinstance(self.screen, CalibrationScreen):
-            self.screen.action_cancel()
-            return
-        if self.flight is None:
-            self.exit()
-            return
-        if self._closing:
+    async def action_quit_safely(self) -> None:
+        if self.flight is None or self._closing:
             return
 
         async def answered(yes: bool | None) -> None:
