@@ -283,12 +283,14 @@ FLOWN_BY = {
     "auto": "the scripted course pilot",
     "hands": "synthetic operators' hands through their fitted profiles",
     "remote": "the remote-controller model",
+    "keyboard": "the flight screen's keyboard",
 }
 
 
 def stand_in_notes(results: list[TrialResult], study: Study) -> list[str]:
     """What flew each condition, when it was not the condition's own input (a headless study's
-    trials are all flown by models: ``auto``, ``hands``, ``remote``)."""
+    trials are all flown by models: ``auto``, ``hands``, ``remote``; the study app's by ``hand``,
+    ``hands``, ``keyboard`` or ``auto``, see ``study.screen_trial``)."""
     notes = []
     for c in study.conditions:
         flown = sorted({r.flown_by for r in results if r.condition == c.id})

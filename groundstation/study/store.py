@@ -11,7 +11,8 @@ STUDY_DIR/
       trial.json                 bookkeeping (gs-study-trial v1): condition, input, stand-in, paths, times
       report.json                the flight report (gs-flight-report v1, as gs fly writes it)
       *.tlog                     the session tlog (the trial folder is the fleet's sessions dir)
-      input.jsonl.gz             the input recording, when the pilot produces one
+      input.jsonl.gz             the input recording, when the pilot produces one (hand frames)
+      input-dof.jsonl.gz         or, for a keyboard or course-pilot trial of the study app, its DoF commands
     trials/03-H-2.aborted-1/     the files of an attempt that stopped before its report
 ```
 

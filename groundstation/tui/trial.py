@@ -250,6 +250,9 @@ class TrialFlight:
         the landed trial's report gets the simulator's own collision count, as headless."""
         if session is not None:
             await session.stop()
+        elif self.prepared.thread.loop.is_running():  # the session never came up: its fleet may have
+            with contextlib.suppress(Exception):
+                await self.prepared.thread.call(self.prepared.fleet.close())
         await self.prepared.teardown()
         self.prepared.cleanup()
         trial = self._trial()
