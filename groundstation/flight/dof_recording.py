@@ -11,50 +11,32 @@ from __future__ import annotations
 
 import gzip
 import json
-import os
-import zlib
 from pathlib import Path
 from typing import Any
 
+from groundstation.hands.recording import LineWriter
 from groundstation.swarm.leader import DofCommand
 
 FORMAT = "gs-dof-recording"
 VERSION = 1
 
 
-class DofRecordingWriter:
+class DofRecordingWriter(LineWriter):
     def __init__(self, path: Path, source: str, meta: dict[str, Any], flush_every: int = 50) -> None:
-        self.path = path
-        if path.exists():
-            raise FileExistsError(f"{path}: exists; a recording is never overwritten")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self.partial = path.with_name(path.name + ".partial")
-        self._raw = open(self.partial, "wb")  # noqa: SIM115 - closed by close()
-        self._gz = gzip.GzipFile(fileobj=self._raw, mode="wb", mtime=0)
+        super().__init__(path)  # an existing recording is refused, never overwritten
         self.flush_every = flush_every
         self.samples = 0
-        self._line({"format": FORMAT, "version": VERSION, "source": source, "meta": meta})
-
-    def _line(self, obj: dict[str, Any]) -> None:
-        self._gz.write((json.dumps(obj) + "\n").encode())
+        self._write({"format": FORMAT, "version": VERSION, "source": source, "meta": meta})
+        self.flush()
 
     def add(self, t_s: float, cmd: DofCommand | None) -> None:
         if cmd is None:
-            self._line({"t": round(t_s, 4), "held": True})
+            self._write({"t": round(t_s, 4), "held": True})
         else:
-            self._line({"t": round(t_s, 4), "dof": [round(float(v), 4) for v in cmd.vector()]})
+            self._write({"t": round(t_s, 4), "dof": [round(float(v), 4) for v in cmd.vector()]})
         self.samples += 1
         if self.samples % self.flush_every == 0:
-            self._gz.flush(zlib.Z_SYNC_FLUSH)
-            self._raw.flush()
-
-    def close(self) -> Path:
-        self._gz.close()
-        self._raw.flush()
-        os.fsync(self._raw.fileno())
-        self._raw.close()
-        os.replace(self.partial, self.path)
-        return self.path
+            self.flush()
 
 
 def read_dof_recording(path: Path) -> tuple[dict[str, Any], list[dict[str, Any]]]:

@@ -296,16 +296,15 @@ def write_recording(path: str | Path, rec: Recording, force: bool = False) -> Pa
     return writer.close()
 
 
-class RecordingWriter:
-    """Streams frames to ``NAME.partial`` and renames it to ``NAME`` on :meth:`close`.
+class LineWriter:
+    """JSON lines streamed to ``NAME.partial`` (gzip when NAME ends in ``.gz``), renamed to
+    ``NAME`` on :meth:`close`; an existing ``NAME`` is refused unless ``force``.
 
-    Lines are flushed every ``flush_every`` frames, so after a crash the ``.partial`` file holds
-    every completed frame up to the last flush (gzip output is flushed with a sync point, so a
-    truncated ``.gz`` still decompresses up to it).
+    :meth:`flush` makes every line written so far durable in the ``.partial`` file (gzip output
+    is flushed with a sync point, so a truncated ``.gz`` still decompresses up to it).
     """
 
-    def __init__(self, path: str | Path, source: str, maneuvers: list[Maneuver], meta: dict[str, Any],
-                 force: bool = False, flush_every: int = 30, suffix: str = ".partial") -> None:  # fmt: skip
+    def __init__(self, path: str | Path, force: bool = False, suffix: str = ".partial") -> None:
         self.path = Path(path)
         _refuse_existing(self.path, force)
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -313,19 +312,9 @@ class RecordingWriter:
         self._raw = open(self.partial, "wb")  # noqa: SIM115 - closed by close() or abort()
         self._gz = gzip.GzipFile(fileobj=self._raw, mode="wb", mtime=0) if self.path.name.endswith(".gz") else None
         self._out: IO[bytes] = self._gz if self._gz is not None else self._raw  # type: ignore[assignment]
-        self.flush_every = flush_every
-        self.frames = 0
-        self._write(header_dict(source, maneuvers, meta))
-        self.flush()
 
     def _write(self, obj: dict[str, Any]) -> None:
         self._out.write((json.dumps(obj) + "\n").encode())
-
-    def add(self, frame: HandFrame) -> None:
-        self._write(frame_dict(frame))
-        self.frames += 1
-        if self.frames % self.flush_every == 0:
-            self.flush()
 
     def flush(self) -> None:
         if self._gz is not None:
@@ -348,3 +337,25 @@ class RecordingWriter:
             self._gz.close()
         self._raw.close()
         return self.partial
+
+
+class RecordingWriter(LineWriter):
+    """Streams frames to ``NAME.partial`` and renames it to ``NAME`` on :meth:`close`.
+
+    Lines are flushed every ``flush_every`` frames, so after a crash the ``.partial`` file holds
+    every completed frame up to the last flush.
+    """
+
+    def __init__(self, path: str | Path, source: str, maneuvers: list[Maneuver], meta: dict[str, Any],
+                 force: bool = False, flush_every: int = 30, suffix: str = ".partial") -> None:  # fmt: skip
+        super().__init__(path, force, suffix)
+        self.flush_every = flush_every
+        self.frames = 0
+        self._write(header_dict(source, maneuvers, meta))
+        self.flush()
+
+    def add(self, frame: HandFrame) -> None:
+        self._write(frame_dict(frame))
+        self.frames += 1
+        if self.frames % self.flush_every == 0:
+            self.flush()

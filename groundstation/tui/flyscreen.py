@@ -131,21 +131,6 @@ def hand_input(spec: str, fleet: Fleet, course: Course | None, session_of: Calla
 
 
 @dataclass
-class Built:
-    """The flight screen, its session (once built) and how to clean up after it."""
-
-    app: FlightApp
-    sessions: dict[str, FlightSession]
-    thread: SessionThread
-    launch: SitlLaunch | None
-
-    def cleanup(self) -> None:
-        self.thread.stop()
-        if self.launch is not None and self.launch.proc.poll() is None:
-            self.launch.stop()
-
-
-@dataclass
 class Prepared:
     """A flight's pieces before any screen: how a screen starts its session and what to clean up."""
 
@@ -223,12 +208,27 @@ def prepare(opts: ScreenOptions, make: Callable[..., FlightSession] | None = Non
     return Prepared(setup, teardown, fleet, holder, thread, launch)
 
 
+@dataclass
+class Built:
+    """The flight screen over its prepared pieces (its session, once built, and the cleanup)."""
+
+    app: FlightApp
+    prepared: Prepared
+
+    @property
+    def sessions(self) -> dict[str, FlightSession]:
+        return self.prepared.sessions
+
+    def cleanup(self) -> None:
+        self.prepared.cleanup()
+
+
 def build(opts: ScreenOptions) -> Built:
     """Start the SITL (if asked) and make the screen; the fleet and session start with the screen."""
     from groundstation.tui.app import FlightApp
 
     p = prepare(opts)
-    return Built(FlightApp(p.setup, p.fleet.now, p.teardown, calibrator(opts)), p.sessions, p.thread, p.launch)
+    return Built(FlightApp(p.setup, p.fleet.now, p.teardown, calibrator(opts)), p)
 
 
 def calibrator(opts: ScreenOptions) -> Callable[[SessionSource], CalibrationRun] | None:
