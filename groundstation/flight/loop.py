@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import gc
+import logging
 import math
 import select
 import time
@@ -30,6 +31,7 @@ from groundstation.swarm.leader import DofCommand, LeaderCommander, LeaderConfig
 from groundstation.swarm.spread import SpreadController, mean_spacing_m
 
 T = TypeVar("T")
+log = logging.getLogger(__name__)
 DRONE_RADIUS_M = 0.35
 LEASH_M = 3.0  # furthest the leader's reference may run ahead of the leader
 STATS_CAP = 30_000  # per-tick samples kept: 10 minutes at 50 Hz (up to twice that before a trim)
@@ -64,6 +66,7 @@ class LoopStats:
     send_s: Recent[float] = field(default_factory=lambda: Recent())  # of the latency: handing setpoints to the link
     timer_late_s: Recent[float] = field(default_factory=lambda: Recent())  # the event loop's own timer
     holds: int = 0
+    errors: int = 0  # ticks that raised (and sent nothing)
     min_separation_m: float = float("inf")
     spread_samples: Recent[tuple[float, float]] = field(default_factory=lambda: Recent())  # (commanded, achieved)
 
@@ -97,6 +100,7 @@ class SwarmLoop:
         self.prev_cmd = np.zeros((len(self.sysids), 3))
         self.stats = LoopStats()
         self.running = False
+        self._failing: Exception | None = None
         self.last_report: safety.SafetyReport | None = None
         boxes = course.world.all_boxes() if course else []
         self._box_c = np.array([b.center_enu_m for b in boxes]).reshape(-1, 3)
@@ -115,6 +119,10 @@ class SwarmLoop:
         out of the swarm gets no command and is an obstacle at its last known position; the
         leader out holds the swarm. A vehicle comes back only once it is in the external-control
         mode again, which gs never switches it to by itself.
+
+        A position or velocity that is not finite (unknown yet, or a NaN or infinity on the wire,
+        which float fields can carry) puts the vehicle out too: one such value would otherwise
+        spread through its neighbours' rules into every command.
         """
         pos, vel, lost = self.fleet.kinematics(self.sysids)
         now = self.fleet.now()
@@ -123,6 +131,7 @@ class SwarmLoop:
             external = flavours.INTENT.get(s.flavour, {}).get("external", s.mode)
             if not lost[k] and (now - s.local_t > POSITION_STALE_S or not s.armed or s.mode != external):
                 lost[k] = True
+        lost |= ~(np.isfinite(pos).all(axis=1) & np.isfinite(vel).all(axis=1))
         return pos, vel, lost
 
     def _static_obstacles(self, pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -148,8 +157,6 @@ class SwarmLoop:
     def tick(self) -> None:
         """One control step on the newest telemetry and operator input, its setpoints sent."""
         pos, vel, lost = self._positions()
-        if np.isnan(pos).any():
-            return
         if lost.all():  # no vehicle to command (their own link-loss failsafes act); wait for one back
             self.stats.holds += 1
             return
@@ -160,9 +167,10 @@ class SwarmLoop:
         alive = ~lost
         terms = reynolds.rule_terms(pos[alive], vel[alive], self.rules, leader=0)
         obs, keep = self._static_obstacles(pos[alive])
-        if lost.any():
-            obs = np.vstack([obs, pos[lost]])
-            keep = np.concatenate([keep, np.full(int(lost.sum()), self.limits.min_separation_m)])
+        last_known = lost & np.isfinite(pos).all(axis=1)
+        if last_known.any():
+            obs = np.vstack([obs, pos[last_known]])
+            keep = np.concatenate([keep, np.full(int(last_known.sum()), self.limits.min_separation_m)])
         scene = safety.prepare(pos[alive], vel[alive], self.limits, obs, keep)
         now = self.fleet.now()
         sample = self.source(now)
@@ -172,7 +180,8 @@ class SwarmLoop:
         if fresh is not None and leader_ok:
             ref = self.commander.reference() if fresh.hold else self.commander.update(fresh, self.dt)
         else:
-            self.commander.hold_at(pos[0])
+            if leader_ok:  # a lost leader's position may be unknown: the reference then stays put
+                self.commander.hold_at(pos[0])
             ref = self.commander.reference()  # hold: not a zero command (position DoFs would go home)
             self.stats.holds += 1
         # Leash: a velocity-mode reference must not run away while the safety layer (a fence, an
@@ -207,8 +216,12 @@ class SwarmLoop:
             # second to fall under 0.2 m/s). Commanding against the measured velocity raises
             # its braking acceleration; the autopilot's own acceleration limit (ArduPilot
             # WPNAV_ACCEL) still caps it, and the command fades to zero as the vehicle stops.
+            # The push against the motion is clipped to the speed limit, like any command.
+            brake = HOLD_BRAKE_GAIN * vel[alive]
+            norm = np.sqrt(np.einsum("nd,nd->n", brake, brake))
+            brake *= np.minimum(1.0, self.limits.max_speed_mps / np.maximum(norm, 1e-12))[:, None]
             sent = self.prev_cmd.copy()
-            sent[alive] -= HOLD_BRAKE_GAIN * vel[alive]
+            sent[alive] -= brake
         made = self.fleet.now()
         rows = sent.tolist()  # plain floats for the whole fleet at once
         for sysid, ok, v in zip(self.sysids, alive.tolist(), rows, strict=True):
@@ -222,10 +235,13 @@ class SwarmLoop:
             self.stats.send_s.append(done - t_send)
         # Book-keeping once the setpoints are on the wire: the spacing feeds the spread trim,
         # which sets the separation gain from the next tick on.
-        achieved = mean_spacing_m(pos[alive])
-        self.spread_ctl.update(ref.spread_m, achieved, self.dt)
-        self.stats.spread_samples.append((ref.spread_m, achieved))
-        if len(pos[alive]) > 1:
+        # A held swarm, or a leader alone, has no spacing to trim toward: the trim would wind up
+        # and spread the followers far apart once they fly again.
+        if int(alive.sum()) > 1:
+            achieved = mean_spacing_m(pos[alive])
+            if not self.last_report.held:
+                self.spread_ctl.update(ref.spread_m, achieved, self.dt)
+            self.stats.spread_samples.append((ref.spread_m, achieved))
             self.stats.min_separation_m = min(self.stats.min_separation_m, float(pdist(pos[alive]).min()))
 
     async def _until(self, deadline: float) -> None:
@@ -261,8 +277,23 @@ class SwarmLoop:
             await self._until(deadline)
             self.stats.jitter_s.append(loop.time() - deadline)
             self.stats.ticks += 1
-            self.tick()
+            try:
+                self.tick()
+                self._failing = None
+            except Exception as exc:
+                self._tick_failed(exc)
             collect_garbage()
+
+    def _tick_failed(self, exc: Exception) -> None:
+        """A tick that raised sent nothing: each vehicle's stream holds it where it is once its
+        last setpoint goes stale. The loop goes on (the next tick may see good telemetry), and
+        the operator is told, once per run of failures."""
+        self.stats.errors += 1
+        self.stats.holds += 1
+        if self._failing is None:
+            log.exception("control tick failed; the swarm holds")
+            self.fleet.alert(self.leader, f"control tick failed ({type(exc).__name__}: {exc}); the swarm holds")
+        self._failing = exc
 
 
 async def _wait_precisely(loop: asyncio.AbstractEventLoop, deadline: float, fds: list[int]) -> None:

@@ -221,6 +221,10 @@ class Fleet:
             self._readers[id(conn)] = fd
             self._loop.add_reader(fd, self._poll, conn)
 
+    def alert(self, sysid: int, text: str) -> None:
+        """An alert about ``sysid`` from outside the link (the control loop, the operator's side)."""
+        self._alert(sysid, text)
+
     def _alert(self, sysid: int, text: str) -> None:
         self.alerts.append(Alert(self.now(), sysid, text))
         log.warning("vehicle %d: %s", sysid, text)

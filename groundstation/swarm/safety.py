@@ -52,6 +52,7 @@ class SafetyReport:
     separation: int = 0
     speed: int = 0
     accel: int = 0
+    invalid: int = 0  # commands that were not finite, sent as a stop
     closest_m: float = float("inf")
     reasons: list[str] = field(default_factory=list)
 
@@ -338,4 +339,10 @@ def apply(
     if jerky.any():
         report.accel += int(jerky.sum())
         out[jerky] = prev_cmd[jerky] + step[jerky] * (max_step / step_norm[jerky])[:, None]
+    # Every clamp above compares, and a comparison with NaN is false: a command that is not finite
+    # (from a bad input or telemetry) would pass them all. It becomes a stop.
+    bad = ~np.isfinite(out).all(axis=1)
+    if bad.any():
+        report.invalid += int(bad.sum())
+        out[bad] = 0.0
     return out, report
