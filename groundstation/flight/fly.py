@@ -60,6 +60,7 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
         async with Fleet(cfg) as fleet:
             expected = args.sitl or args.drones
             ids = await fleet.wait_for_vehicles(expected, 20)
+            fleet.land_on_error = list(ids)  # an error from here on lands whatever took off
             altitude = course.start_altitude_m if course else 3.0
             took = await _each_again(fleet, lambda s: fleet.enter_external_control(s, altitude), ids)
             failed = {s: o.error for s, o in took.items() if not o.ok}

@@ -284,7 +284,8 @@ def _refuse_existing(path: Path, force: bool) -> None:
 
 def write_recording(path: str | Path, rec: Recording, force: bool = False) -> Path:
     """Write ``rec`` atomically (``NAME.partial``, fsync, rename); refuse to overwrite without ``force``."""
-    writer = RecordingWriter(path, rec.source, rec.maneuvers, rec.meta, force=force, flush_every=1 << 30, suffix=".tmp")
+    writer = RecordingWriter(path, rec.source, rec.maneuvers, rec.meta, force=force, flush_every=1 << 30, suffix=".tmp",
+                             scratch=True)  # fmt: skip
     try:
         for i in range(len(rec)):
             tgt = rec.target[i]
@@ -304,12 +305,20 @@ class LineWriter:
     is flushed with a sync point, so a truncated ``.gz`` still decompresses up to it).
     """
 
-    def __init__(self, path: str | Path, force: bool = False, suffix: str = ".partial") -> None:
+    def __init__(self, path: str | Path, force: bool = False, suffix: str = ".partial", scratch: bool = False) -> None:
+        """``scratch``: the partial file is only a step of an atomic write from memory (an old one
+        holds nothing to recover); otherwise an old one is what a crashed run left for recovery
+        and is refused like the file itself."""
         self.path = Path(path)
+        self.force = force
         _refuse_existing(self.path, force)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.partial = self.path.with_name(self.path.name + suffix)
-        self._raw = open(self.partial, "wb")  # noqa: SIM115 - closed by close() or abort()
+        try:
+            self._raw = open(self.partial, "wb" if force or scratch else "xb")  # noqa: SIM115 - closed by close() or abort()
+        except FileExistsError:
+            raise FileExistsRefused(f"{self.partial}: a partial recording from an earlier run is there "
+                                    "(move it away to keep it, or use --force to overwrite)") from None  # fmt: skip
         self._gz = gzip.GzipFile(fileobj=self._raw, mode="wb", mtime=0) if self.path.name.endswith(".gz") else None
         self._out: IO[bytes] = self._gz if self._gz is not None else self._raw  # type: ignore[assignment]
 
@@ -328,7 +337,15 @@ class LineWriter:
         self._raw.flush()
         os.fsync(self._raw.fileno())
         self._raw.close()
-        os.replace(self.partial, self.path)
+        if self.force:
+            os.replace(self.partial, self.path)
+        else:  # a file made under the final name meanwhile is not replaced either
+            try:
+                os.link(self.partial, self.path)
+            except FileExistsError:
+                raise FileExistsRefused(f"{self.path}: appeared while recording; this recording stays in "
+                                        f"{self.partial} (use --force to overwrite)") from None  # fmt: skip
+            os.unlink(self.partial)
         return self.path
 
     def abort(self) -> Path:
@@ -347,8 +364,9 @@ class RecordingWriter(LineWriter):
     """
 
     def __init__(self, path: str | Path, source: str, maneuvers: list[Maneuver], meta: dict[str, Any],
-                 force: bool = False, flush_every: int = 30, suffix: str = ".partial") -> None:  # fmt: skip
-        super().__init__(path, force, suffix)
+                 force: bool = False, flush_every: int = 30, suffix: str = ".partial",
+                 scratch: bool = False) -> None:  # fmt: skip
+        super().__init__(path, force, suffix, scratch)
         self.flush_every = flush_every
         self.frames = 0
         self._write(header_dict(source, maneuvers, meta))

@@ -49,6 +49,11 @@ class UnknownVehicle(LinkCommandError):
     pass
 
 
+class Superseded(LinkCommandError):
+    """An operation begun before the operator's later stop (kill, land, RTL, hold) of the same
+    vehicle: it is dropped at its next step, so that it cannot undo the stop."""
+
+
 @dataclass(frozen=True)
 class RetryPolicy:
     timeout_s: float = 0.5

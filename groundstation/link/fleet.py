@@ -29,6 +29,7 @@ from groundstation.link.commands import (
     ModeNotConfirmed,
     PendingAck,
     RetryPolicy,
+    Superseded,
     UnknownVehicle,
 )
 from groundstation.link.connection import Connection
@@ -44,6 +45,7 @@ log = logging.getLogger(__name__)
 MAV_TYPE_GCS = 6
 FORCE_DISARM = 21196
 SETUP_ROUNDS = 4  # times a vehicle's setup requests are asked before giving up on them
+KILL_CONFIRM_S = 3.0  # a kill is sent again until the heartbeat (1 Hz) shows the vehicle disarmed
 HOME_WAIT_S = 5.0  # PX4 take-off waits this long for the home position (asked for at discovery)
 
 # Streams the control loop and the TUI need (Hz), requested with SET_MESSAGE_INTERVAL.
@@ -123,6 +125,9 @@ class Fleet:
         self.swarm_origin: Geodetic | None = self.config.swarm_origin
         self.tlog: TlogWriter | None = None
         self._pending: dict[tuple[int, int], PendingAck] = {}
+        self._intent: dict[int, int] = {}  # stops sent per vehicle (see intent())
+        # Vehicles this station flies: leaving the ``async with`` by an exception lands them.
+        self.land_on_error: list[int] = []
         self._locks: dict[tuple[int, int], asyncio.Lock] = {}
         self._param_waiters: dict[tuple[int, str], asyncio.Future[Message]] = {}
         self._duplicates: set[tuple[int, str, Address]] = set()
@@ -180,8 +185,23 @@ class Fleet:
         await self.start()
         return self
 
-    async def __aexit__(self, *exc: object) -> None:
-        await self.close()
+    async def __aexit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        try:
+            if exc_type is not None and self.land_on_error:
+                await self._land_after_error(exc_type)
+        finally:
+            await self.close()
+
+    async def _land_after_error(self, exc_type: type[BaseException]) -> None:
+        """The station is leaving by an error (or an interrupt) while it flies vehicles: no
+        setpoints will come any more, so each airborne vehicle it flew is told to land, rather
+        than left to its setpoint-loss failsafe."""
+        ids = [s for s in self.land_on_error if s in self.vehicles and self.vehicles[s].state.armed]
+        log.warning("leaving on %s: landing vehicles %s", exc_type.__name__, ids)
+        for s in ids:
+            self.vehicles[s].streaming = False
+        with contextlib.suppress(Exception, asyncio.CancelledError):
+            await asyncio.wait_for(self.each(self.land, ids), 10.0)
 
     def now(self) -> float:
         return time.monotonic()
@@ -471,48 +491,77 @@ class Fleet:
 
     # ---- commands -----------------------------------------------------------------------
     async def command(self, sysid: int, command: int, *params: float, frame: int | None = None,
-                      policy: RetryPolicy | None = None) -> int:  # fmt: skip
-        """COMMAND_LONG (or COMMAND_INT when ``frame`` is given); returns ACCEPTED or raises."""
+                      policy: RetryPolicy | None = None, since: int | None = None,
+                      preempt: bool = False) -> int:  # fmt: skip
+        """COMMAND_LONG (or COMMAND_INT when ``frame`` is given); returns ACCEPTED or raises.
+
+        ``since``: the vehicle's :meth:`intent` when the operation this command belongs to began;
+        each try first checks that no stop came since (else :class:`Superseded`). ``preempt``:
+        do not queue behind the same command still being tried (a force disarm behind an arm):
+        that one is dropped and this one goes at once.
+        """
+        if preempt:
+            old = self._pending.get((sysid, command))
+            if old is not None and not old.future.done():
+                old.future.set_exception(Superseded(sysid, f"command {command}", "pre-empted by a later one"))
+            return await self._command(sysid, command, params, frame, policy, since)
+        lock = self._locks.setdefault((sysid, command), asyncio.Lock())
+        async with lock:
+            return await self._command(sysid, command, params, frame, policy, since)
+
+    def intent(self, sysid: int) -> int:
+        """How many stops (kill, land, RTL, hold) the operator has sent this vehicle."""
+        return self._intent.get(sysid, 0)
+
+    def _stop_requested(self, sysid: int) -> None:
+        self._intent[sysid] = self.intent(sysid) + 1
+
+    def _check_intent(self, sysid: int, since: int | None, what: str) -> None:
+        if since is not None and self.intent(sysid) != since:
+            raise Superseded(sysid, what, "dropped: the operator stopped the vehicle since")
+
+    async def _command(self, sysid: int, command: int, params: tuple[float, ...], frame: int | None,
+                       policy: RetryPolicy | None, since: int | None) -> int:  # fmt: skip
         entry = self._entry(sysid)
         policy = policy or self.config.policy
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
         key = (sysid, command)
-        lock = self._locks.setdefault(key, asyncio.Lock())
-        async with lock:
-            pending = PendingAck()
-            self._pending[key] = pending
-            tries = policy.tries(entry.state.seq.loss())
-            try:
-                for attempt in range(tries):
-                    conn = entry.conn
-                    if frame is None:
-                        msg = conn.mav.command_long_encode(sysid, 1, command, attempt, *p)
-                    else:
-                        x = 2**31 - 1 if math.isnan(p[4]) else round(p[4] * 1e7)
-                        y = 2**31 - 1 if math.isnan(p[5]) else round(p[5] * 1e7)
-                        msg = conn.mav.command_int_encode(sysid, 1, frame, command, 0, 0, *p[:4], x, y, p[6])
-                    conn.send(msg, entry.addr)
-                    timeout = policy.timeout_s
-                    while True:
-                        progress: asyncio.Future[object] = asyncio.ensure_future(pending.in_progress.wait())
-                        waiting: list[asyncio.Future[object]] = [pending.future, progress]  # type: ignore[list-item]
-                        await asyncio.wait(waiting, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
-                        progress.cancel()
-                        if pending.future.done():
-                            result = pending.future.result()
-                            if result != MAV_RESULT_ACCEPTED:
-                                raise CommandRejected(sysid, f"command {command}", result)
-                            return result
-                        if pending.in_progress.is_set():
-                            pending.in_progress.clear()
-                            timeout = policy.in_progress_timeout_s
-                            continue
-                        break
-                raise CommandTimeout(sysid, f"command {command}", f"no COMMAND_ACK after {tries} tries")
-            finally:
-                self._pending.pop(key, None)
+        pending = PendingAck()
+        self._pending[key] = pending
+        tries = policy.tries(entry.state.seq.loss())
+        try:
+            for attempt in range(tries):
+                self._check_intent(sysid, since, f"command {command}")
+                conn = entry.conn
+                if frame is None:
+                    msg = conn.mav.command_long_encode(sysid, 1, command, attempt, *p)
+                else:
+                    x = 2**31 - 1 if math.isnan(p[4]) else round(p[4] * 1e7)
+                    y = 2**31 - 1 if math.isnan(p[5]) else round(p[5] * 1e7)
+                    msg = conn.mav.command_int_encode(sysid, 1, frame, command, 0, 0, *p[:4], x, y, p[6])
+                conn.send(msg, entry.addr)
+                timeout = policy.timeout_s
+                while True:
+                    progress: asyncio.Future[object] = asyncio.ensure_future(pending.in_progress.wait())
+                    waiting: list[asyncio.Future[object]] = [pending.future, progress]  # type: ignore[list-item]
+                    await asyncio.wait(waiting, timeout=timeout, return_when=asyncio.FIRST_COMPLETED)
+                    progress.cancel()
+                    if pending.future.done():
+                        result = pending.future.result()
+                        if result != MAV_RESULT_ACCEPTED:
+                            raise CommandRejected(sysid, f"command {command}", result)
+                        return result
+                    if pending.in_progress.is_set():
+                        pending.in_progress.clear()
+                        timeout = policy.in_progress_timeout_s
+                        continue
+                    break
+            raise CommandTimeout(sysid, f"command {command}", f"no COMMAND_ACK after {tries} tries")
+        finally:
+            if self._pending.get(key) is pending:  # a pre-empting command may have taken the slot
+                del self._pending[key]
 
-    async def set_mode(self, sysid: int, mode: str, confirm_s: float = 3.0) -> None:
+    async def set_mode(self, sysid: int, mode: str, confirm_s: float = 3.0, since: int | None = None) -> None:
         """Change mode through the flavour's numbering; confirmed by the heartbeat."""
         entry = self._entry(sysid)
         flavour = entry.state.flavour
@@ -521,51 +570,79 @@ class Fleet:
         except ValueError as exc:
             raise LinkCommandError(sysid, "set mode", str(exc)) from None
         base = params[0] + (128 if entry.state.armed else 0)
-        await self.command(sysid, 176, base, params[1], params[2])
+        await self.command(sysid, 176, base, params[1], params[2], since=since)
         want = flavours.resolve_mode(flavour, mode)
         try:
             await self.wait_until(lambda: entry.state.mode == want, confirm_s, f"mode {want}")
         except TimeoutError:
             raise ModeNotConfirmed(sysid, "set mode", f"heartbeat still shows {entry.state.mode}, not {want}") from None
 
-    async def arm(self, sysid: int) -> None:
-        await self.command(sysid, 400, 1)
+    async def arm(self, sysid: int, since: int | None = None) -> None:
+        await self.command(sysid, 400, 1, since=self.intent(sysid) if since is None else since)
 
     async def disarm(self, sysid: int, force: bool = False) -> None:
         await self.command(sysid, 400, 0, FORCE_DISARM if force else 0)
 
-    async def takeoff(self, sysid: int, altitude_m: float) -> None:
-        """Arm and climb to ``altitude_m`` above home, the way each flavour wants it."""
+    async def takeoff(self, sysid: int, altitude_m: float, since: int | None = None) -> None:
+        """Arm and climb to ``altitude_m`` above home, the way each flavour wants it.
+
+        Like every operation that makes a vehicle move, it is dropped at its next step once the
+        operator stops the vehicle (kill, land, RTL, hold) after it began (:class:`Superseded`).
+        """
         entry = self._entry(sysid)
+        since = self.intent(sysid) if since is None else since
         if entry.state.flavour == "ardupilot":
-            await self.set_mode(sysid, "GUIDED")
-            await self.arm(sysid)
-            await self.command(sysid, 22, 0, 0, 0, 0, 0, 0, altitude_m)
+            await self.set_mode(sysid, "GUIDED", since=since)
+            await self.arm(sysid, since)
+            await self.command(sysid, 22, 0, 0, 0, 0, 0, 0, altitude_m, since=since)
             return
         if entry.state.home is None:  # asked for at discovery; on a lossy link it may still be coming
             with contextlib.suppress(TimeoutError):
-                await self.wait_until(lambda: entry.state.home is not None, HOME_WAIT_S, "home position")
+                await self.wait_until(lambda: entry.state.home is not None or self.intent(sysid) != since,
+                                      HOME_WAIT_S, "home position")  # fmt: skip
+        self._check_intent(sysid, since, "takeoff")
         home = entry.state.home
         if home is None:
             raise LinkCommandError(sysid, "takeoff", "home position not known yet")
-        await self.arm(sysid)
+        await self.arm(sysid, since)
         nan = math.nan
-        await self.command(sysid, 22, nan, 0, 0, nan, nan, nan, home.alt_m + altitude_m)
+        await self.command(sysid, 22, nan, 0, 0, nan, nan, nan, home.alt_m + altitude_m, since=since)
 
     async def land(self, sysid: int) -> None:
+        self._stop_requested(sysid)
         await self.command(sysid, 21, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
 
     async def rtl(self, sysid: int) -> None:
+        self._stop_requested(sysid)
         await self.command(sysid, 20)
 
     async def hold(self, sysid: int) -> None:
+        self._stop_requested(sysid)
         self._entry(sysid).streaming = False
         await self.set_mode(sysid, "hold")
 
-    async def kill(self, sysid: int) -> None:
-        """Force disarm: motors stop wherever the vehicle is."""
-        self._entry(sysid).streaming = False
-        await self.disarm(sysid, force=True)
+    async def kill(self, sysid: int, confirm_s: float = KILL_CONFIRM_S) -> None:
+        """Force disarm: motors stop wherever the vehicle is.
+
+        It drops whatever was begun before it (a take-off still arming stays stopped), does not
+        queue behind an arm still being tried, and is confirmed by telemetry, not by the
+        COMMAND_ACK alone (a late ACK of that arm carries the same command id): it is sent again
+        until the heartbeat shows the vehicle disarmed, for up to ``confirm_s``.
+        """
+        entry = self._entry(sysid)
+        self._stop_requested(sysid)
+        entry.streaming = False
+        deadline = self.now() + confirm_s
+        while True:
+            with contextlib.suppress(CommandTimeout):
+                await self.command(sysid, 400, 0, FORCE_DISARM, preempt=True)
+            with contextlib.suppress(TimeoutError):
+                await self.wait_until(lambda: not entry.state.armed, min(1.2, max(deadline - self.now(), 0.0)),
+                                      "disarmed")  # fmt: skip
+            if not entry.state.armed:
+                return
+            if self.now() >= deadline:
+                raise LinkCommandError(sysid, "kill", f"the vehicle still reports armed after {confirm_s:.0f} s")
 
     async def kill_all(self, sysids: Iterable[int] | None = None) -> dict[int, Outcome]:
         """Force disarm every vehicle (or those given) at once: MAV_CMD_COMPONENT_ARM_DISARM with
@@ -584,21 +661,28 @@ class Fleet:
         self._entry(sysid).streaming = on
 
     async def enter_external_control(self, sysid: int, altitude_m: float, climb_timeout_s: float = 30.0) -> None:
-        """Airborne at ``altitude_m`` and following setpoints (PX4 OFFBOARD, ArduPilot GUIDED)."""
+        """Airborne at ``altitude_m`` and following setpoints (PX4 OFFBOARD, ArduPilot GUIDED);
+        dropped at its next step if the operator stops the vehicle meanwhile."""
         entry = self._entry(sysid)
+        since = self.intent(sysid)
         if not entry.state.armed or entry.state.landed_state != 2:
-            await self.takeoff(sysid, altitude_m)
+            await self.takeoff(sysid, altitude_m, since)
             await self.wait_until(
-                lambda: (entry.state.global_pos or (0, 0, 0, 0))[3] > altitude_m - 0.3,
+                lambda: (entry.state.global_pos or (0, 0, 0, 0))[3] > altitude_m - 0.3 or self.intent(sysid) != since,
                 climb_timeout_s,
                 f"vehicle {sysid} at {altitude_m} m",
             )
+            self._check_intent(sysid, since, "external control")
         entry.stream.setpoint = None  # stream a hold where it is until the caller sets a target
         entry.stream.hold_ned = None
         entry.streaming = True
         if entry.state.flavour == "px4":
             await asyncio.sleep(1.2)  # PX4: setpoints for >= 1 s before OFFBOARD
-        await self.set_mode(sysid, "external")
+        try:
+            await self.set_mode(sysid, "external", since=since)
+        except Superseded:
+            entry.streaming = False  # a stop came: gs is not flying this vehicle
+            raise
 
     # ---- parameters ---------------------------------------------------------------------
     async def _param_request(self, sysid: int, name: str, send: Callable[[Connection], Message]) -> Message:

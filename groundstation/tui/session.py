@@ -66,6 +66,7 @@ class FlightSession:
         self._last: DofCommand | None = None
         self._task: asyncio.Task[None] | None = None
         self._stop = False
+        self.taking_off = False
         self._was_holding = False
         self._sent_prev: tuple[float | None, dict[int, int]] = (None, {})
         self._ticks_prev: tuple[float | None, int] = (None, 0)
@@ -151,13 +152,30 @@ class FlightSession:
 
     async def takeoff_all(self) -> None:
         """Arm and climb every vehicle under external control, then start the control loop (it
-        would otherwise hold them where they stand while they climb)."""
-        await self._stop_loop()
+        would otherwise hold them where they stand while they climb).
+
+        Refused while a take-off is under way or the loop flies (a second loop would move the
+        reference twice as fast). A stop during the take-off (kill, land, RTL) drops it, and the
+        loop is not started."""
+        if self.taking_off or self.flying:
+            self.alert("take-off refused: " + ("a take-off is under way" if self.taking_off else "already flying"))
+            return
+        self.taking_off = True
+        try:
+            await self._takeoff_all()
+        finally:
+            self.taking_off = False
+
+    async def _takeoff_all(self) -> None:
+        since = {s: self.fleet.intent(s) for s in self.sysids}
         self.alert(f"take off all to {self.takeoff_alt_m:.0f} m")
         out = await self.fleet.each(lambda s: self.fleet.enter_external_control(s, self.takeoff_alt_m), self.sysids)
         for sysid, o in out.items():
             if not o.ok:
                 self.alert(f"vehicle {sysid}: take-off failed: {o.error}")
+        if any(self.fleet.intent(s) != since[s] for s in self.sysids):
+            self.alert("take-off dropped: a stop came meanwhile; the control loop stays off")
+            return
         # The climb may still be finishing: the reference starts over the leader at the take-off height.
         start = self.loop._positions()[0][0].copy()
         start[2] = max(float(start[2]), self.takeoff_alt_m)
@@ -189,14 +207,24 @@ class FlightSession:
         if result is None:
             self.alert("KILL armed: press again within 1 s to stop all motors")
             return False
-        self.alert("KILL: every vehicle force-disarmed")
-        return True
+        failed = {s: o.error for s, o in result.items() if not o.ok}
+        for sysid, error in failed.items():
+            self.alert(f"vehicle {sysid}: KILL NOT CONFIRMED: {error}")
+        done = [s for s in result if s not in failed]
+        self.alert(f"KILL: vehicles {', '.join(map(str, done))} force-disarmed" if done else "KILL: none confirmed")
+        await self._stop_loop()  # nothing left to fly (the kill stopped every stream)
+        return not failed
 
     # --------------------------------------------------------------- lifecycle
 
     def _start_loop(self) -> None:
         self._stop = False
         self._task = asyncio.create_task(self.loop.run(lambda: self._stop, 1e9))
+        self._task.add_done_callback(self._loop_ended)
+
+    def _loop_ended(self, task: asyncio.Task[None]) -> None:
+        if not task.cancelled() and task.exception() is not None:
+            self.alert(f"CONTROL LOOP STOPPED: {task.exception()!r}; the vehicles hold where they are")
 
     async def _stop_loop(self) -> None:
         self._stop = True

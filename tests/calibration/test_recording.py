@@ -137,3 +137,24 @@ def test_a_crashed_session_leaves_a_recoverable_partial_file(tmp_path: Path):
         read_recording(writer.partial)
     rec = read_recording(writer.partial, partial=True)
     assert len(rec) == 25 and rec.target[-1, 2] == pytest.approx(24 / 30)
+
+
+def test_a_partial_file_left_by_a_crash_is_not_truncated_by_the_next_session(tmp_path: Path):
+    path = tmp_path / "s.jsonl.gz"
+    crashed = RecordingWriter(path, "synthetic", [], {})
+    crashed.flush()  # the process dies here: its .partial stays for recovery
+    left = crashed.partial.read_bytes()
+    with pytest.raises(FileExistsRefused, match="partial recording from an earlier run"):
+        RecordingWriter(path, "synthetic", [], {})
+    assert crashed.partial.read_bytes() == left
+    RecordingWriter(path, "synthetic", [], {}, force=True).close()  # --force: overwritten knowingly
+    assert path.exists() and not crashed.partial.exists()
+
+
+def test_a_file_that_appears_under_the_final_name_meanwhile_is_not_replaced(tmp_path: Path):
+    path = tmp_path / "s.jsonl.gz"
+    writer = RecordingWriter(path, "synthetic", [], {})
+    path.write_bytes(b"someone else's")
+    with pytest.raises(FileExistsRefused, match="appeared while recording"):
+        writer.close()
+    assert path.read_bytes() == b"someone else's" and writer.partial.exists()

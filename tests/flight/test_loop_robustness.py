@@ -137,3 +137,27 @@ def test_the_spread_trim_does_not_wind_up_while_the_leader_flies_alone():
         loop.tick()
         fleet.step()
     assert loop.spread_ctl.trim == trim0
+
+
+def test_a_held_position_mode_swarm_stays_where_it_is_not_at_the_origin():
+    """The operator steered a position-mode leader 1 m east, then the input went stale: the hold
+    keeps the leader where it is. A zero command instead would fly it back to the origin."""
+    from groundstation.swarm.leader import DofAxis, LeaderConfig
+
+    cfg = LeaderConfig(x=DofAxis("position", 2.0), y=DofAxis("position", 2.0), z=DofAxis("position", 1.0),
+                       spread=DofAxis("position", 1.0))  # fmt: skip
+    fleet = FakeFleet(SQUARE)
+    sample = [DofCommand(x=0.5, t_s=0.0)]
+    loop = SwarmLoop(fleet, [1, 2, 3, 4], lambda now: sample[0], leader_config=cfg)  # type: ignore[arg-type]
+    for _ in range(25):
+        sample[0] = DofCommand(x=0.5, t_s=fleet.t)
+        loop.tick()
+        fleet.step()
+    assert loop.commander.target[0] == pytest.approx(1.0)  # origin + gain x command
+    fleet.pos[0, 0] = 1.0  # the leader got there
+    for _ in range(40):  # 0.8 s without a new sample: past the 0.5 s dead-man
+        loop.tick()
+        fleet.step()
+    assert loop.last_report is not None and loop.last_report.held
+    assert loop.commander.target[0] == pytest.approx(1.0)
+    assert np.abs(fleet.commands()[1]).max() < 1e-9  # no pull toward the origin

@@ -66,9 +66,14 @@ async def test_take_off_fly_with_the_keyboard_hold_and_quit(capsys: pytest.Captu
                 assert moved[1] > 1.0, moved  # north: the operator's forward
                 assert moved[1] / held_s < 2.0  # no faster than the keyboard's 1.5 m/s
                 await pilot.press("space")
-                await pilot.pause(2.0)
+                await pilot.pause(1.5)  # the swarm brakes
+                braked = np.array(fleet.snapshot(session.sysids[0]).pos_enu_m)
+                for _ in range(15):  # the operator keeps pressing forward: a held swarm does not follow
+                    await pilot.press("w")
+                    await pilot.pause(0.1)
+                drift = float(np.linalg.norm(np.array(fleet.snapshot(session.sysids[0]).pos_enu_m) - braked))
                 speed = float(np.linalg.norm(fleet.snapshot(session.sysids[0]).vel_enu_mps))
-                assert session.held and speed < 0.3
+                assert session.held and drift < 0.3 and speed < 0.3, (drift, speed)
                 await pilot.pause(0.3)
                 assert app.last_view is not None and app.last_view.airborne
                 await pilot.press("ctrl+q")

@@ -20,6 +20,8 @@ class FakeVehicle:
     local_ned: tuple[float, float, float] = (1.0, 2.0, -3.0)
     on_command: Callable[[mavlink.MAVLink_message], list[int]] | None = None  # results to ACK with
     received: list[tuple[float, mavlink.MAVLink_message]] = field(default_factory=list)
+    armed: bool = False  # what its heartbeat reports
+    home_after_s: float = 0.0  # HOME_POSITION is lost on the link until then
     lose_in_10: int = 0  # of every ten packets this many are numbered but never sent (a lossy downlink)
 
     def __post_init__(self) -> None:
@@ -39,12 +41,16 @@ class FakeVehicle:
 
     async def run(self) -> None:
         loop = asyncio.get_running_loop()
+        t0 = loop.time()
         k = 0
         while True:
             if k % 10 == 0:
-                self.send(self.mav.heartbeat_encode(2, self.autopilot, 1, self.custom_mode, 3, 3))
+                base = 1 | (128 if self.armed else 0)
+                self.send(self.mav.heartbeat_encode(2, self.autopilot, base, self.custom_mode, 3, 3))
                 self.send(self.mav.gps_global_origin_encode(473977420, 85455940, 488000, 0))
-                self.send(self.mav.home_position_encode(473977420, 85455940, 488000, 0, 0, 0, [1, 0, 0, 0], 0, 0, 0))
+                if loop.time() - t0 >= self.home_after_s:
+                    self.send(self.mav.home_position_encode(473977420, 85455940, 488000, 0, 0, 0, [1, 0, 0, 0],
+                                                            0, 0, 0))  # fmt: skip
             self.send(self.mav.local_position_ned_encode(k * 20, *self.local_ned, 0.0, 0.0, 0.0))
             while True:
                 try:

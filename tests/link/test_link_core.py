@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from groundstation.link import flavours
-from groundstation.link.commands import CommandRejected, CommandTimeout, RetryPolicy
+from groundstation.link.commands import CommandRejected, CommandTimeout, LinkCommandError, RetryPolicy, Superseded
 from groundstation.link.fleet import Fleet, FleetConfig
 from groundstation.link.frames import Geodetic, LocalFrame, geodetic_to_enu
 from groundstation.link.streamer import TYPE_MASKS, Setpoint
@@ -101,6 +101,94 @@ async def test_a_command_on_a_link_losing_30_percent_is_tried_13_times():
     finally:
         await vehicle.stop()
         await fleet.close()
+
+
+def _commands(vehicle: FakeVehicle) -> list[tuple[int, float, float]]:
+    return [(m.command, m.param1, m.param2) for _, m in vehicle.of_type("COMMAND_LONG") if m.command in (400, 22, 176)]
+
+
+KILL = (400, 0.0, 21196.0)
+
+
+async def test_a_kill_during_take_off_drops_the_take_off():
+    """The take-off waits for the home position (lost on the link for 1.5 s) when the operator
+    kills: it must not arm and climb afterwards."""
+    fleet, vehicle = await _fleet_and_vehicle(on_command=lambda m: [0], home_after_s=1.5)
+    try:
+        take = asyncio.create_task(fleet.takeoff(1, 4.0))
+        await asyncio.sleep(0.4)
+        await fleet.kill(1)
+        with pytest.raises(Superseded):
+            await take
+        await asyncio.sleep(2.0)  # the home position has come by now
+        assert _commands(vehicle) == [KILL]
+        assert not fleet.vehicles[1].streaming
+        # A take-off the operator asks for after the kill is theirs: it goes ahead.
+        await fleet.takeoff(1, 4.0)
+        assert [c[0] for c in _commands(vehicle)] == [400, 400, 22]
+    finally:
+        await vehicle.stop()
+        await fleet.close()
+
+
+async def test_a_kill_does_not_queue_behind_an_arm_still_being_tried():
+    def answer(m):  # type: ignore[no-untyped-def]
+        return [] if (m.command, m.param1) == (400, 1.0) else [0]  # the arm's ACKs are lost
+
+    fleet, vehicle = await _fleet_and_vehicle(on_command=answer)
+    try:
+        arm = asyncio.create_task(fleet.arm(1))
+        await asyncio.sleep(0.1)
+        t0 = asyncio.get_running_loop().time()
+        await fleet.kill(1)
+        with pytest.raises(Superseded):
+            await arm
+        sent = [t for t, m in vehicle.of_type("COMMAND_LONG") if (m.command, m.param1, m.param2) == KILL]
+        assert sent and sent[0] - t0 < 0.1  # at once, not after the arm's four tries (0.8 s)
+        assert len([m for _, m in vehicle.of_type("COMMAND_LONG") if (m.command, m.param1) == (400, 1.0)]) == 1
+    finally:
+        await vehicle.stop()
+        await fleet.close()
+
+
+async def test_a_kill_is_confirmed_by_the_heartbeat_and_sent_again_until_then():
+    fleet, vehicle = await _fleet_and_vehicle(on_command=lambda m: [0], armed=True)  # ACKs, stays armed
+    try:
+        await fleet.wait_until(lambda: fleet.vehicles[1].state.armed, 2.0)
+        with pytest.raises(LinkCommandError, match="still reports armed"):
+            await fleet.kill(1, confirm_s=1.5)
+        assert len([c for c in _commands(vehicle) if c == KILL]) >= 2
+        vehicle.armed = False
+        await fleet.kill(1, confirm_s=1.5)  # the heartbeat shows it disarmed: confirmed
+    finally:
+        await vehicle.stop()
+        await fleet.close()
+
+
+async def test_land_during_take_off_drops_the_take_off_and_leaving_on_an_error_lands():
+    fleet, vehicle = await _fleet_and_vehicle(on_command=lambda m: [0], home_after_s=1.0)
+    try:
+        take = asyncio.create_task(fleet.enter_external_control(1, 4.0))
+        await asyncio.sleep(0.3)
+        await fleet.land(1)
+        with pytest.raises(Superseded):
+            await take
+        assert [c[0] for c in _commands(vehicle)] == [] and not fleet.vehicles[1].streaming
+    finally:
+        await vehicle.stop()
+        await fleet.close()
+    # A station that leaves its fleet by an error lands the armed vehicles it flew.
+    port = _free_port()
+    vehicle = FakeVehicle(port, on_command=lambda m: [0], armed=True)
+    with pytest.raises(RuntimeError, match="boom"):
+        async with Fleet(FleetConfig(connections=(f"udpin:127.0.0.1:{port}",), tlog=False)) as fleet:
+            vehicle.start()
+            ids = await fleet.wait_for_vehicles(1, 5)
+            await fleet.wait_until(lambda: fleet.vehicles[1].state.armed, 2.0)
+            fleet.land_on_error = ids
+            raise RuntimeError("boom")
+    await vehicle.stop()
+    assert [m.command for _, m in vehicle.of_type("COMMAND_LONG")][-1:] == [21]
 
 
 async def test_in_progress_extends_the_wait_and_denials_raise():

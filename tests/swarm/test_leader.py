@@ -32,19 +32,3 @@ def test_spread_clamped_and_commands_saturate():
     assert ref.spread_m == 8.0
     with pytest.raises(ValueError, match="DoF mode"):
         DofAxis("jerk", 1.0)
-
-
-def test_holding_a_position_mode_reference_leaves_it_where_it_is():
-    import numpy as np
-
-    from groundstation.swarm.leader import DofAxis, DofCommand, LeaderCommander, LeaderConfig
-
-    cfg = LeaderConfig(x=DofAxis("position", 2.0), y=DofAxis("position", 2.0), z=DofAxis("position", 1.0),
-                       spread=DofAxis("position", 1.0))  # fmt: skip
-    c = LeaderCommander(cfg, np.zeros(3))
-    c.update(DofCommand(x=0.5, y=-0.5, z=0.2, t_s=0.0), 0.02)
-    assert np.allclose(c.target, [1.0, -1.0, 0.2])
-    c.hold_at(np.array([0.9, -0.9, 0.2]))
-    ref = c.reference()
-    assert np.allclose(ref.pos_enu_m, [0.9, -0.9, 0.2]) and np.allclose(ref.vel_enu_mps, 0.0)
-    assert np.allclose(c.target, [0.9, -0.9, 0.2])  # not sent home to the origin
