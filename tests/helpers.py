@@ -1,8 +1,11 @@
-"""Closed-loop stepping of the physics and controller cores for unit tests."""
+"""Closed-loop stepping of the physics and controller cores for unit tests, and a key press
+for Textual apps that does not wait on the screen it removes."""
 
 from __future__ import annotations
 
+import asyncio
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 
@@ -53,3 +56,11 @@ class ClosedLoop:
             logs["thrust"].append(self.state.motor_thrust_n.copy())
             logs["cmd"].append(cmd.copy())
         return {k: np.array(v) for k, v in logs.items()}
+
+
+async def answer(app: Any, key: str) -> None:
+    """Press ``key`` in a Textual app without the pilot's wait for the current screen's widgets
+    to go idle: a key that removes the screen (ending a flight) would leave that wait to time
+    out on widgets that are gone."""
+    app.simulate_key(key)
+    await asyncio.sleep(0.05)

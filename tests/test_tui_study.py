@@ -28,6 +28,8 @@ from groundstation.tui.trial import TrialStatus
 from tests.study.fixtures import flight_report
 from tests.test_tui_app import StandIn
 
+from .helpers import answer as _answer
+
 STUDY = """\
 format: gs-study
 version: 1
@@ -187,7 +189,7 @@ async def test_abandoning_a_trial_leaves_it_unfinished_and_the_earlier_ones_inta
         await pilot.press("ctrl+q")
         await pilot.pause(0.1)
         assert isinstance(app.screen, Confirm)
-        await pilot.press("y")
+        await _answer(app, "y")  # the flight screen goes: no waiting on its widgets
         await _until(pilot, lambda: isinstance(app.screen, PauseScreen))
         assert flights.made[0].closed and app.flight is None
         assert f"trial {order[1].name} abandoned by the operator: it is unfinished" in _pause(app)
@@ -200,7 +202,7 @@ async def test_abandoning_a_trial_leaves_it_unfinished_and_the_earlier_ones_inta
         assert (aside / "trial.json").exists() and list(aside.glob("*.tlog"))
         await pilot.press("ctrl+q")
         await pilot.pause(0.1)
-        await pilot.press("y")
+        await _answer(app, "y")  # the flight screen goes: no waiting on its widgets
         await _until(pilot, lambda: isinstance(app.screen, PauseScreen))
         await pilot.press("q")
     assert not app.is_running
@@ -220,7 +222,7 @@ async def test_the_end_key_asks_then_the_trial_lands_and_counts(tmp_path):
         await pilot.press("e")
         await pilot.pause(0.1)
         assert isinstance(app.screen, Confirm) and not flights.made[0].ended
-        await pilot.press("y")
+        await _answer(app, "y")  # the flight screen goes: no waiting on its widgets
         await _until(pilot, lambda: isinstance(app.screen, PauseScreen))
         assert flights.made[0].ended
         assert "course not completed, 0 collision(s)" in _pause(app)
@@ -299,7 +301,7 @@ async def test_questionnaire_after_the_last_trial_stores_answers_the_report_coun
         assert folder.answers("S1") is not None and folder.answers("S1")["Q5"] == "lag at gate 2"
         await pilot.press("ctrl+s")
         await pilot.pause(0.1)
-        await pilot.press("y")
+        await _answer(app, "y")  # the flight screen goes: no waiting on its widgets
         await _until(pilot, lambda: isinstance(app.screen, PauseScreen))
     assert folder.answers("S1") == {"Q1": "hand", "Q2": "remote", "Q3": "hand", "Q4": "adequately",
                                     "Q5": "fine after all"}  # fmt: skip

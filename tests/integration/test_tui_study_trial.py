@@ -19,6 +19,8 @@ from groundstation.tui.app import Confirm
 from groundstation.tui.study_pause import PauseScreen
 from groundstation.tui.study_screen import ScreenFlight, StudyApp
 
+from ..helpers import answer as _answer
+
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(180)]
 
 COURSE = """\
@@ -84,7 +86,7 @@ async def test_a_trial_flies_lands_and_is_recorded_then_an_abandoned_one_stays_u
             await pilot.press("ctrl+q")
             await pilot.pause(0.2)
             assert isinstance(app.screen, Confirm)
-            await pilot.press("y")
+            await _answer(app, "y")  # the flight screen goes: no waiting on its widgets
             await _until(pilot, lambda: isinstance(app.screen, PauseScreen), 30)
             assert launch.proc.poll() is not None  # the simulator is gone with the trial
     finally:
