@@ -3,6 +3,15 @@
 With ``--sitl N`` the bundled simulator runs in its own process on free loopback ports with
 the course as its world, so its collision ground truth can be set beside gs's own count.
 The report is JSON with stable keys (``format: gs-flight-report``, ``version: 1``).
+
+A SITL started at ``--sitl-speed K`` other than 1 is flown on simulated time
+(:class:`~groundstation.clock.SitlClock`): the control loop ticks 50 times per simulated second,
+the pilots, operators, timeouts and gate times count simulated seconds. The report's times and
+rates (``duration_s``, ``flight_s``, ``course.time_s``, the gates' ``time_s``,
+``setpoint_rate_hz``, ``loop.rate_hz``) are in the seconds of its ``clock`` (``kind`` ``sitl``:
+simulated, ``wall``: real; ``rate``: clock seconds per wall second, with the clock's ``drift``
+from the vehicles' ``time_boot_ms``); its jitter and latency figures are wall milliseconds, and
+``wall_s`` is the command's duration in real seconds.
 """
 
 from __future__ import annotations
@@ -26,7 +35,17 @@ HARD_LANDING_MPS = 3.0  # the default airframe's hard_landing_speed
 STEP_ATTEMPTS = 3  # take-off, land and disarm are tried this often per vehicle
 
 
+def flight_clock(args: argparse.Namespace) -> Any:
+    """The time base of a headless flight: simulated time for a bundled SITL run faster or slower
+    than real time, else the wall clock."""
+    from groundstation.clock import SitlClock, WallClock
+
+    speed = float(getattr(args, "sitl_speed", 1.0) or 1.0)
+    return SitlClock(speed) if args.sitl and speed != 1.0 else WallClock()
+
+
 async def fly(args: argparse.Namespace) -> dict[str, Any]:
+    from groundstation.clock import describe, sleep
     from groundstation.course.course import GateProgress, collision_monitor, gate_frame, load_course
     from groundstation.flight.loop import SwarmLoop
     from groundstation.flight.operator_flight import check_operator, operator_flight
@@ -41,7 +60,9 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
         check_operator(args)  # before the simulator starts: a bad profile or input costs nothing
     launch = None
     summary_path = None
-    t_start = time.monotonic()
+    wall_start = time.monotonic()
+    clock = flight_clock(args)
+    t_start = clock.now()
     if args.sitl:
         launch = launch_sitl(
             args.sitl, args.autopilot, args.sitl_speed, course.path if course is not None else None, api_streams=False
@@ -57,7 +78,7 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
     )
     report: dict[str, Any] = {"format": "gs-flight-report", "version": 1}
     try:
-        async with Fleet(cfg) as fleet:
+        async with Fleet(cfg, clock) as fleet:
             expected = args.sitl or args.drones
             ids = await fleet.wait_for_vehicles(expected, 20)
             altitude = course.start_altitude_m if course else 3.0
@@ -147,7 +168,7 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                 await fleet.wait_until(lambda: not any(fleet.snapshot(s).armed for s in ids
                                                        if fleet.snapshot(s).landed_state == "on_ground"),
                                        10, "disarmed")  # fmt: skip
-            await asyncio.sleep(0.5)
+            await sleep(clock, 0.5)
             rates = {s: fleet.vehicles[s].stream.sent for s in ids}
             snaps = {s: fleet.snapshot(s) for s in ids}
             lost_events = {s: sum(1 for a in fleet.alerts if a.sysid == s and "link lost" in a.text) for s in ids}
@@ -161,7 +182,9 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                 else np.zeros((0, 2))
             )
             report.update({
-                "duration_s": round(time.monotonic() - t_start, 2),
+                "clock": describe(clock),
+                "duration_s": round(clock.now() - t_start, 2),
+                "wall_s": round(time.monotonic() - wall_start, 2),
                 "flight_s": round(flight_s, 2),
                 "vehicles": [
                     {"sysid": s, "role": "leader" if s == ids[0] else "follower",

@@ -4,6 +4,12 @@ Each tick takes the newest operator sample, moves the leader's reference, comput
 followers' Reynolds velocities from what each could sense, passes every command through the
 safety layer and hands the setpoints to the link, which sends them at once. It measures its
 own rate, jitter, and the latency from an input sample's timestamp to its setpoints' send.
+
+It ticks at ``rate_hz`` of the fleet's clock (simulated time, when gs flies a SITL faster than
+real time: 50 Hz of simulated time is 50 x K Hz of wall time). Its tick, dead-man and staleness
+times are clock seconds; its jitter, timer lateness and latency statistics are wall seconds
+(clock seconds over the clock's rate), so they measure the ground station's own timeliness
+and compare with a real-time flight's.
 """
 
 from __future__ import annotations
@@ -211,7 +217,8 @@ class SwarmLoop:
         self.fleet.send_setpoints()
         if fresh is not None:
             done = time.monotonic()
-            self.stats.latency_s.append(done - fresh.t_s)
+            # The sample is stamped on the fleet's clock: its age at the send, in wall seconds.
+            self.stats.latency_s.append((self.fleet.now() - fresh.t_s) / self.fleet.clock.rate)
             self.stats.send_s.append(done - t_send)
         # Book-keeping once the setpoints are on the wire: the spacing feeds the spread trim,
         # which sets the separation gain from the next tick on.
@@ -222,33 +229,41 @@ class SwarmLoop:
             self.stats.min_separation_m = min(self.stats.min_separation_m, float(pdist(pos[alive]).min()))
 
     async def _until(self, deadline: float) -> None:
-        await _wait_precisely(asyncio.get_running_loop(), deadline, self.fleet.reader_fds())
+        """Wait until the fleet's clock reads ``deadline``."""
+        clock = self.fleet.clock
+        while True:
+            await _wait_precisely(asyncio.get_running_loop(), clock.wall_at(deadline), self.fleet.reader_fds())
+            if clock.now() >= deadline:  # a following clock's rate may have been trimmed meanwhile
+                return
 
     async def run(self, until: Callable[[], bool], timeout_s: float) -> None:
-        """Tick on absolute deadlines until ``until()`` or the timeout.
+        """Tick on absolute deadlines of the fleet's clock until ``until()`` or ``timeout_s``
+        (clock seconds).
 
         The event loop's timers wake up to a millisecond late (epoll waits in whole
-        milliseconds), so the loop sleeps on a timer until ``SPIN_S`` before a deadline and waits
-        out the rest in ``select``, which keeps serving telemetry. The garbage
+        milliseconds), so the loop sleeps on a timer until ``SPIN_S`` (wall) before a deadline and
+        waits out the rest in ``select``, which keeps serving telemetry. The garbage
         collector runs in the idle time after a tick, not inside one.
         """
         loop = asyncio.get_running_loop()
-        t0 = loop.time()
+        clock = self.fleet.clock
+        t0 = clock.now()
         k = 0
         self.running = True
         was_enabled = gc.isenabled()
         gc.freeze()  # what exists now lives for the flight: keep it out of the collections
         gc.disable()
         try:
-            while not until() and loop.time() - t0 < timeout_s:
+            while not until() and clock.now() - t0 < timeout_s:
                 k += 1
                 deadline = t0 + k * self.dt
-                delay = deadline - loop.time()
+                wall_deadline = clock.wall_at(deadline)
+                delay = wall_deadline - loop.time()
                 if delay > SPIN_S:
                     await asyncio.sleep(delay - SPIN_S)
-                    self.stats.timer_late_s.append(loop.time() - (deadline - SPIN_S))
+                    self.stats.timer_late_s.append(loop.time() - (wall_deadline - SPIN_S))
                 await self._until(deadline)
-                self.stats.jitter_s.append(loop.time() - deadline)
+                self.stats.jitter_s.append((clock.now() - deadline) / clock.rate)
                 self.stats.ticks += 1
                 self.tick(self.fleet.now())
                 _collect_garbage()

@@ -162,7 +162,7 @@ def operator_flight(args: argparse.Namespace, fleet: Any, ids: Sequence[int], co
 
     if pilot == "remote":
         params = RemoteParams(lag_s=lag, noise=noise)
-        model = RemoteControllerModel(wish, params, seed=seed, clock=fleet.now)
+        model = RemoteControllerModel(wish, params, seed=seed, clock=fleet.clock)
         about = {"model": "remote-controller", **params.to_dict(model.mapping), "seed": seed}
         return OperatorFlight("remote", fresh_commands(model), model.leader_config(), model, about)
     from groundstation.flight.hand_pilot import HandPilot
@@ -174,13 +174,13 @@ def operator_flight(args: argparse.Namespace, fleet: Any, ids: Sequence[int], co
                             "modes": {d: m.mode for d, m in mapper.profile.dofs.items()}}  # fmt: skip
     operator = None
     if kind == "replay":
-        source, clutch = replay_hands(arg, fleet.now)
+        source, clutch = replay_hands(arg, fleet.clock)
     else:
         from groundstation.hands.sources.synthetic import preset
 
         subject = person_subject(preset(arg or "common", rate_hz=60.0), lag, noise)
         modes = [m.mode for m in mapper.profile.dofs.values()]
-        source, clutch, operator = synthetic_hands(subject, wish, fleet.now, seed, modes, noise, trailing)
+        source, clutch, operator = synthetic_hands(subject, wish, fleet.clock, seed, modes, noise, trailing)
         info.update({"subject": subject.name, "lag_s": round(lag, 4), "noise": round(noise, 4), "seed": seed})
     hands = HandPilot(source, mapper, clutch)
     flight = OperatorFlight("hands", hands, mapper.leader_config(), source, info, hands, operator)

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from groundstation.clock import Clock
 from groundstation.hands.clutch import Clutch
 from groundstation.hands.sources.base import Availability, HandSource, Source, TaskSource
 from groundstation.hands.sources.gamepad import GamepadMapping
@@ -192,7 +193,7 @@ class RegripOperator:
         return self.hand.copy(), rate
 
 
-def synthetic_hands(subject: Subject, wish: Wish, clock: Callable[[], float], seed: int = 1,
+def synthetic_hands(subject: Subject, wish: Wish, clock: Clock | Callable[[], float], seed: int = 1,
                     modes: Sequence[str] | None = None, noise: float = 0.0,
                     lag_m: Callable[[], float | None] | None = None,
                     gains: np.ndarray = HAND_GAINS) -> tuple[SyntheticLiveSource, Clutch, RegripOperator]:  # fmt: skip
@@ -213,7 +214,7 @@ def synthetic_hands(subject: Subject, wish: Wish, clock: Callable[[], float], se
     return source, clutch, operator
 
 
-def replay_hands(path: str, clock: Callable[[], float]) -> tuple[HandSource, Clutch]:
+def replay_hands(path: str, clock: Clock | Callable[[], float]) -> tuple[HandSource, Clutch]:
     """A recording's hands, looped, on ``clock``; the clutch always engaged (the recording has no
     clutch presses)."""
     from groundstation.hands.sources.replay import ReplaySource
@@ -250,7 +251,7 @@ class RemoteControllerModel(TaskSource):
     kind = "dof"
 
     def __init__(self, wish: Wish, params: RemoteParams | None = None, seed: int = 0,
-                 clock: Callable[[], float] = time.monotonic,
+                 clock: Clock | Callable[[], float] = time.monotonic,
                  mapping: GamepadMapping | None = None) -> None:  # fmt: skip
         super().__init__(clock)
         self.wish = wish

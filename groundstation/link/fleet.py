@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from groundstation import clock as clocks
 from groundstation.link import flavours
 from groundstation.link.commands import (
     MAV_RESULT_ACCEPTED,
@@ -114,8 +115,16 @@ class FleetStats:
 
 
 class Fleet:
-    def __init__(self, config: FleetConfig | None = None) -> None:
+    """``clock`` (default: the wall clock) is the time base of everything the fleet times in the
+    vehicles' world: ``now()``, the setpoint stream's period, heartbeats, link-loss and mode
+    confirmation timeouts, and setpoint validity. A command's ACK and a parameter's echo are
+    waited for in wall seconds: they are round trips on the socket, answered within a frame of
+    the simulator at any speed (see :meth:`command`)."""
+
+    def __init__(self, config: FleetConfig | None = None, clock: clocks.Clock | None = None) -> None:
         self.config = config or FleetConfig()
+        self.clock: clocks.Clock = clock if clock is not None else clocks.WallClock()
+        self._follow = getattr(self.clock, "observe", None) if getattr(self.clock, "follows_vehicles", False) else None
         self.connections: list[Connection] = []
         self.vehicles: dict[int, VehicleEntry] = {}
         self.alerts: list[Alert] = []
@@ -133,7 +142,7 @@ class Fleet:
         self._kin_key: tuple[tuple[int, ...], tuple[int, ...]] | None = None  # kinematics' stacked frames
         self._kin_frames: list[LocalFrame | None] = []
         self._kin_ab: tuple[np.ndarray, np.ndarray] = (np.zeros((0, 3, 3)), np.zeros((0, 3)))
-        self._t0 = time.monotonic()
+        self._t0 = self.clock.now()
         self.on_discovered: Callable[[int], None] | None = None
 
     # ---- life cycle ---------------------------------------------------------------------
@@ -155,7 +164,7 @@ class Fleet:
             asyncio.create_task(self._periodic(1.0, self._send_heartbeats)),
             asyncio.create_task(self._periodic(1.0, self._send_timesync)),
             asyncio.create_task(self._periodic(0.2, self._check_lost)),
-            asyncio.create_task(self._periodic(TLOG_FLUSH_S, self._flush_tlog)),
+            asyncio.create_task(self._periodic(TLOG_FLUSH_S, self._flush_tlog, wall=True)),
             asyncio.create_task(self._periodic(1.0 / self.config.stream_rate_hz, self._stream, measure=True)),
         ]
         self._send_heartbeats()  # say hello at once: udpout peers learn our address
@@ -184,25 +193,31 @@ class Fleet:
         await self.close()
 
     def now(self) -> float:
-        return time.monotonic()
+        return self.clock.now()
 
-    async def _periodic(self, period_s: float, fn: Callable[[], None], measure: bool = False) -> None:
-        """Run fn on absolute deadlines t0 + k * period (no drift), measuring lateness."""
-        loop = asyncio.get_running_loop()
-        t0 = loop.time()
+    async def _periodic(self, period_s: float, fn: Callable[[], None], measure: bool = False,
+                        wall: bool = False) -> None:  # fmt: skip
+        """Run fn on absolute deadlines t0 + k * period of the fleet's clock (``wall``: of the wall
+        clock), no drift, measuring lateness (wall seconds)."""
+        clock: clocks.Clock = clocks.WallClock() if wall else self.clock
+        t0 = clock.now()
         k = 0
         while True:
             k += 1
             deadline = t0 + k * period_s
-            delay = deadline - loop.time()
+            delay = deadline - clock.now()
+            if delay > period_s:  # the clock was set back (a simulator clock's first sync): start afresh
+                t0, k = clock.now(), 1
+                deadline = t0 + period_s
+                delay = period_s
             if delay > 0:
-                await asyncio.sleep(delay)
+                await clocks.sleep_until(clock, deadline)
             elif delay < -period_s:  # fell behind by more than a period: skip, do not burst
                 skipped = int(-delay // period_s)
                 k += skipped
             if measure:
                 self.stats.stream_ticks += 1
-                self.stats.stream_late_s += max(0.0, loop.time() - deadline)
+                self.stats.stream_late_s += max(0.0, clock.now() - deadline) / clock.rate
             try:
                 fn()
             except Exception:
@@ -228,6 +243,8 @@ class Fleet:
     def _on_message(self, conn: Connection, addr: Address, msg: Message) -> None:
         sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
         mtype = msg.get_type()
+        if self._follow is not None and mtype == "LOCAL_POSITION_NED":
+            self._follow(msg.time_boot_ms / 1000.0)
         now = self.now()
         entry = self.vehicles.get(sysid)
         if mtype == "HEARTBEAT":
@@ -279,7 +296,7 @@ class Fleet:
         elif mtype == "TIMESYNC" and msg.tc1 != 0:
             sent = self._timesync.pop((sysid, msg.ts1), None)
             if sent is not None:
-                state.rtt_s = now - sent
+                state.rtt_s = time.monotonic() - sent  # a round trip on the socket: wall seconds
 
     def _update_frame(self, state: VehicleState) -> None:
         origin = state.local_origin()
@@ -335,7 +352,7 @@ class Fleet:
                 conn.send(hb, peer)
 
     def _send_timesync(self) -> None:
-        now = self.now()
+        now = time.monotonic()
         self._timesync = {k: t for k, t in self._timesync.items() if now - t < 5.0}
         for sysid, entry in self.vehicles.items():
             ts1 = time.monotonic_ns()
@@ -447,27 +464,35 @@ class Fleet:
         return entry
 
     async def wait_for_vehicles(self, count: int, timeout_s: float = 10.0, with_frame: bool = True) -> list[int]:
-        """Wait until ``count`` vehicles are known (and placed in the shared frame)."""
-        deadline = self.now() + timeout_s
+        """Wait until ``count`` vehicles are known (and placed in the shared frame). The timeout is
+        in wall seconds: it waits for processes to start and for the network, not for the vehicles'
+        world."""
+        deadline = time.monotonic() + timeout_s
         while True:
             ready = [s for s, e in self.vehicles.items() if not with_frame or e.state.frame is not None]
             if len(ready) >= count:
                 return sorted(ready)
-            if self.now() > deadline:
+            if time.monotonic() > deadline:
                 raise TimeoutError(f"{len(ready)} of {count} vehicles ready after {timeout_s:.0f} s")
             await asyncio.sleep(0.05)
 
     async def wait_until(self, predicate: Callable[[], bool], timeout_s: float, what: str = "condition") -> None:
+        """Poll ``predicate`` every 20 ms until true, for up to ``timeout_s`` (both of the fleet's clock)."""
         deadline = self.now() + timeout_s
         while not predicate():
             if self.now() > deadline:
                 raise TimeoutError(f"{what} not met within {timeout_s:.1f} s")
-            await asyncio.sleep(0.02)
+            await clocks.sleep(self.clock, 0.02)
 
     # ---- commands -----------------------------------------------------------------------
     async def command(self, sysid: int, command: int, *params: float, frame: int | None = None,
                       policy: RetryPolicy | None = None) -> int:  # fmt: skip
-        """COMMAND_LONG (or COMMAND_INT when ``frame`` is given); returns ACCEPTED or raises."""
+        """COMMAND_LONG (or COMMAND_INT when ``frame`` is given); returns ACCEPTED or raises.
+
+        An ACK is waited for ``policy.timeout_s`` wall seconds before a retry: it is a round trip
+        on the socket (a simulator at any speed answers within its next frame). After an
+        IN_PROGRESS the vehicle is working on the command in its own time, so that wait is
+        ``policy.in_progress_timeout_s`` of the fleet's clock."""
         entry = self._entry(sysid)
         policy = policy or self.config.policy
         p = [float(v) for v in params] + [0.0] * (7 - len(params))
@@ -499,7 +524,7 @@ class Fleet:
                             return result
                         if pending.in_progress.is_set():
                             pending.in_progress.clear()
-                            timeout = policy.in_progress_timeout_s
+                            timeout = policy.in_progress_timeout_s / self.clock.rate
                             continue
                         break
                 raise CommandTimeout(sysid, f"command {command}", f"no COMMAND_ACK after {policy.retries + 1} tries")
@@ -591,7 +616,7 @@ class Fleet:
         entry.stream.hold_ned = None
         entry.streaming = True
         if entry.state.flavour == "px4":
-            await asyncio.sleep(1.2)  # PX4: setpoints for >= 1 s before OFFBOARD
+            await clocks.sleep(self.clock, 1.2)  # PX4: setpoints for >= 1 s (its time) before OFFBOARD
         await self.set_mode(sysid, "external")
 
     # ---- parameters ---------------------------------------------------------------------

@@ -104,7 +104,7 @@ def hand_input(spec: str, fleet: Fleet, course: Course | None, session_of: Calla
         from groundstation.hands.sources.synthetic import preset
 
         if kind == "replay":
-            source, clutch = replay_hands(arg, fleet.now)
+            source, clutch = replay_hands(arg, fleet.clock)
             return source, clutch, None
 
         def seen() -> tuple[np.ndarray, float] | None:
@@ -122,11 +122,11 @@ def hand_input(spec: str, fleet: Fleet, course: Course | None, session_of: Calla
             return None if np.isnan(pos).any() else float(np.linalg.norm(session.loop.commander.target - pos))
 
         wish = course_wish(CoursePilot(course) if course is not None else None, seen)
-        return synthetic_hands(preset(arg or "common", rate_hz=60.0), wish, fleet.now, seed, modes, lag_m=trailing)
+        return synthetic_hands(preset(arg or "common", rate_hz=60.0), wish, fleet.clock, seed, modes, lag_m=trailing)
     from groundstation.hands.clutch import Clutch
     from groundstation.hands.sources.registry import SOURCES
 
-    live = SOURCES[kind](clock=fleet.now)
+    live = SOURCES[kind](clock=fleet.clock)
     return live, Clutch("pinch"), None  # type: ignore[return-value]
 
 

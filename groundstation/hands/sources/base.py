@@ -16,6 +16,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from groundstation import clock as clocks
 from groundstation.hands.filter import HandFilter, HandFilterSettings
 from groundstation.hands.frame import HandFrame
 from groundstation.swarm.leader import DofCommand
@@ -41,13 +42,18 @@ class SourceHealth:
 
 
 class Source(ABC):
-    """Base of every source: newest sample, a rate estimate and health."""
+    """Base of every source: newest sample, a rate estimate and health.
+
+    ``clock`` stamps the samples and paces a task source's steps: a :class:`~groundstation.clock.Clock`
+    (the fleet's, so a synthetic person keeps the simulator's time) or a bare ``() -> seconds``
+    taken to run at wall rate."""
 
     name = "source"
     kind = "hands"  # "hands" (HandFrame) or "dof" (DofCommand)
 
-    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
-        self.clock = clock
+    def __init__(self, clock: clocks.Clock | Callable[[], float] = time.monotonic) -> None:
+        self.time_base = clocks.as_clock(clock)
+        self.clock: Callable[[], float] = self.time_base.now
         self._times: collections.deque[float] = collections.deque(maxlen=512)
         self._latest: HandFrame | DofCommand | None = None
         self.error: str | None = None
@@ -110,7 +116,8 @@ class TaskSource(Source):
     async def _run(self) -> None: ...
 
     async def _step_at(self, rate_hz: float, step: Callable[[float], object]) -> None:
-        """Call ``step(now)`` on absolute deadlines at ``rate_hz`` (no drift) while running."""
+        """Call ``step(now)`` on absolute deadlines at ``rate_hz`` of the source's clock (no drift)
+        while running."""
         period = 1.0 / rate_hz
         t0 = self.clock()
         k = 0
@@ -118,7 +125,7 @@ class TaskSource(Source):
             k += 1
             delay = t0 + k * period - self.clock()
             if delay > 0:
-                await asyncio.sleep(delay)
+                await clocks.sleep_until(self.time_base, t0 + k * period)
             step(self.clock())
 
 
@@ -127,7 +134,7 @@ class HandSource(Source):
 
     kind = "hands"
 
-    def __init__(self, clock: Callable[[], float] = time.monotonic,
+    def __init__(self, clock: clocks.Clock | Callable[[], float] = time.monotonic,
                  filter_settings: HandFilterSettings | None = None) -> None:  # fmt: skip
         super().__init__(clock)
         self.filter = HandFilter(filter_settings) if filter_settings is not None else None

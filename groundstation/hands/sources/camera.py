@@ -43,6 +43,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from groundstation.clock import Clock
 from groundstation.hands.filter import HandFilterSettings
 from groundstation.hands.frame import Hand, HandFrame
 from groundstation.hands.sources.base import Availability, HandSource
@@ -111,7 +112,7 @@ class CameraSource(HandSource):
     name = "camera"
 
     def __init__(self, device: int = 0, camera: CameraModel | None = None,
-                 clock: Callable[[], float] = time.monotonic,
+                 clock: Clock | Callable[[], float] = time.monotonic,
                  filter_settings: HandFilterSettings | None = CAMERA_FILTER) -> None:  # fmt: skip
         super().__init__(clock, filter_settings)
         self.device = device

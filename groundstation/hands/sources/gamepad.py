@@ -22,6 +22,7 @@ from typing import Any
 
 import yaml
 
+from groundstation.clock import Clock
 from groundstation.hands.sources.base import Availability, TaskSource
 from groundstation.swarm.leader import DofCommand
 
@@ -108,7 +109,7 @@ class GamepadSource(TaskSource):
     kind = "dof"
 
     def __init__(self, mapping: GamepadMapping | None = None, index: int = 0, rate_hz: float = 100.0,
-                 clock: Callable[[], float] = time.monotonic) -> None:  # fmt: skip
+                 clock: Clock | Callable[[], float] = time.monotonic) -> None:  # fmt: skip
         super().__init__(clock)
         self.mapping = mapping or GamepadMapping()
         self.index = index
@@ -149,4 +150,4 @@ class GamepadSource(TaskSource):
             buttons = [bool(stick.get_button(i)) for i in range(stick.get_numbuttons())]
             cmd, self.pressed = self.mapping.apply(axes, buttons, self.clock())
             self.publish(cmd)
-            await asyncio.sleep(period)
+            await asyncio.sleep(period)  # the device's polling: wall time at any clock rate

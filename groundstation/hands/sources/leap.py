@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from groundstation.clock import Clock
 from groundstation.hands.filter import HandFilterSettings
 from groundstation.hands.frame import Hand, HandFrame
 from groundstation.hands.sources.base import Availability, HandSource
@@ -88,7 +89,7 @@ def leap_frame(hands: Sequence[Any], t_s: float) -> HandFrame:
 class LeapSource(HandSource):
     name = "leap"
 
-    def __init__(self, clock: Callable[[], float] = time.monotonic,
+    def __init__(self, clock: Clock | Callable[[], float] = time.monotonic,
                  filter_settings: HandFilterSettings | None = DEFAULT_FILTER) -> None:  # fmt: skip
         super().__init__(clock, filter_settings)
         self._loop: asyncio.AbstractEventLoop | None = None

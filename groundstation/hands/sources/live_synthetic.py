@@ -14,6 +14,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from groundstation.clock import Clock
 from groundstation.hands.filter import HandFilterSettings
 from groundstation.hands.sources.base import Availability, HandSource, TaskSource
 from groundstation.hands.sources.synthetic import Subject, SyntheticOperator
@@ -25,7 +26,7 @@ class SyntheticLiveSource(HandSource, TaskSource):
     name = "synthetic"
 
     def __init__(self, subject: Subject, intent: Intent, seed: int = 0,
-                 clock: Callable[[], float] = time.monotonic,
+                 clock: Clock | Callable[[], float] = time.monotonic,
                  filter_settings: HandFilterSettings | None = None) -> None:  # fmt: skip
         super().__init__(clock, filter_settings)
         self.subject = subject

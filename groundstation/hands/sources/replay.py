@@ -1,4 +1,8 @@
-"""Replay: any recording v1 played back as a live hand source, at real speed or faster, looping."""
+"""Replay: any recording v1 played back as a live hand source, at real speed or faster, looping.
+
+The recorded times are played on the source's clock (a simulator's time, when gs flies one faster
+than real time).
+"""
 
 from __future__ import annotations
 
@@ -8,6 +12,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from groundstation.calibration.schedule import Schedule
+from groundstation.clock import Clock, sleep, sleep_until
 from groundstation.hands.filter import HandFilterSettings
 from groundstation.hands.frame import HandFrame
 from groundstation.hands.recording import Recording, read_recording
@@ -18,7 +23,7 @@ class ReplaySource(HandSource, TaskSource):
     name = "replay"
 
     def __init__(self, recording: Recording | str | Path, speed: float = 1.0, loop: bool = False,
-                 clock: Callable[[], float] = time.monotonic,
+                 clock: Clock | Callable[[], float] = time.monotonic,
                  filter_settings: HandFilterSettings | None = None) -> None:  # fmt: skip
         super().__init__(clock, filter_settings)
         if speed <= 0:
@@ -68,10 +73,10 @@ class ReplaySource(HandSource, TaskSource):
                 due = wall0 + (f.t_s - t_first) / self.speed
                 delay = due - self.clock()
                 if delay > 0:
-                    await asyncio.sleep(delay)
+                    await sleep_until(self.time_base, due)
                 # Re-stamped on this source's clock: a consumer measures age against it.
                 self.publish(HandFrame(self.clock(), f.right, f.left, None))
             if not self.loop:
                 break
-            await asyncio.sleep(max(span / max(len(frames) - 1, 1), 0.0) / self.speed)
+            await sleep(self.time_base, max(span / max(len(frames) - 1, 1), 0.0) / self.speed)
         self.finished.set()

@@ -1,0 +1,207 @@
+"""The ground station's time base: the wall clock, or simulated time when gs flies a SITL that
+runs faster than real time.
+
+Every time gs reasons about the vehicles' world in seconds — its control loop's period, the
+setpoint stream, heartbeat and link-loss timeouts, setpoint validity and the dead-man, gate times,
+the synthetic operators' lag — is read from one clock object handed to the fleet, which passes it
+on. :class:`WallClock` is ``time.monotonic``. :class:`ScaledClock` runs ``rate`` times faster
+than the wall clock. :class:`SitlClock` is a scaled clock that follows the simulator: it is set
+from the first ``time_boot_ms`` the vehicles send and then slews (never steps) toward it, so a
+simulator that falls behind its speed factor does not leave gs flying ahead of the world.
+
+A clock tells when on the wall clock (``time.monotonic``, which is also asyncio's loop time) it
+will read a given time, so a task waits for a clock deadline on the event loop's own timers.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+FOLLOW_WINDOW_S = 0.1  # wall s: one correction per window, from its least delayed time_boot_ms
+SLEW_S = 0.5  # wall s: an error is slewed out with this time constant
+MAX_SLEW = 0.5  # the slewed rate stays within (1 +- this) x the nominal rate: monotonic, never stalled
+DRIFT_SAMPLES = 100_000  # corrections kept for the drift statistics (hours at 10 per second)
+
+
+@runtime_checkable
+class Clock(Protocol):
+    """What gs needs of a time base. ``rate`` is clock seconds per wall second."""
+
+    rate: float
+    kind: str
+
+    def now(self) -> float: ...
+
+    def wall_at(self, t: float) -> float:
+        """The monotonic wall time at which this clock will read ``t`` (at its present rate)."""
+        ...
+
+
+class WallClock:
+    """``time.monotonic``: the clock of a ground station flying real vehicles or a real-time SITL."""
+
+    rate = 1.0
+    kind = "wall"
+
+    def now(self) -> float:
+        return time.monotonic()
+
+    def wall_at(self, t: float) -> float:
+        return t
+
+
+class CallableClock:
+    """A bare ``() -> seconds`` function taken as a clock that runs at wall rate (a test's
+    stepped time, or a caller's own timestamps)."""
+
+    rate = 1.0
+    kind = "wall"
+
+    def __init__(self, fn: Callable[[], float]) -> None:
+        self.fn = fn
+
+    def now(self) -> float:
+        return self.fn()
+
+    def wall_at(self, t: float) -> float:
+        return time.monotonic() + (t - self.fn())
+
+
+class ScaledClock:
+    """Runs ``rate`` times faster than the wall clock, reading ``start_s`` at ``start_wall``
+    (default: now). ``now = start_s + rate x (wall - start_wall)`` until :meth:`reanchor`."""
+
+    kind = "scaled"
+
+    def __init__(self, rate: float, start_s: float = 0.0, start_wall: float | None = None) -> None:
+        if not (np.isfinite(rate) and rate > 0):
+            raise ValueError(f"clock rate must be a positive number, got {rate!r}")
+        self.rate = float(rate)
+        self._wall_a = time.monotonic() if start_wall is None else start_wall
+        self._clock_a = float(start_s)
+        self._rate_now = self.rate  # the rate in effect (a following clock slews it)
+
+    def at_wall(self, wall: float) -> float:
+        return self._clock_a + self._rate_now * (wall - self._wall_a)
+
+    def now(self) -> float:
+        return self.at_wall(time.monotonic())
+
+    def wall_at(self, t: float) -> float:
+        return self._wall_a + (t - self._clock_a) / self._rate_now
+
+    def reanchor(self, wall: float, clock_s: float, rate: float) -> None:
+        self._wall_a, self._clock_a, self._rate_now = wall, clock_s, rate
+
+
+@dataclass(frozen=True)
+class Drift:
+    """How far gs's clock was from the simulator's time over a run (clock ms; positive: the
+    simulator ahead), and how far the simulator ended from its nominal speed."""
+
+    samples: int
+    p50_ms: float | None
+    p99_ms: float | None
+    max_ms: float | None
+    sitl_behind_ms: float  # nominal clock (rate x wall since the sync) minus the simulator's time
+
+    def to_dict(self) -> dict[str, float | int | None]:
+        return {"samples": self.samples, "p50_ms": self.p50_ms, "p99_ms": self.p99_ms, "max_ms": self.max_ms,
+                "sitl_behind_ms": self.sitl_behind_ms}  # fmt: skip
+
+
+class SitlClock(ScaledClock):
+    """Simulated time of a SITL running at ``rate`` x real time, followed from the vehicles'
+    ``time_boot_ms`` (all vehicles of the bundled simulator share one simulation time).
+
+    Before the first observation it runs at ``rate`` from its creation. The first observation
+    sets it (the simulator starts its clock once its process has started, after gs's clock was
+    made); later ones only slew its rate, by at most ``MAX_SLEW``, so it never runs backwards and
+    every deadline already set still comes. A message can only arrive late, so each window of
+    ``FOLLOW_WINDOW_S`` corrects toward its least delayed sample (the largest simulator-minus-gs
+    difference), not toward one a busy moment held up.
+    """
+
+    kind = "sitl"
+    follows_vehicles = True
+
+    def __init__(self, rate: float, start_wall: float | None = None) -> None:
+        super().__init__(rate, 0.0, start_wall)
+        self.synced = False
+        self._win_start = 0.0
+        self._win_err: float | None = None
+        self._sync: tuple[float, float] | None = None  # (wall, clock) at the first observation
+        self._errors: list[float] = []
+        self._last_sim_s = 0.0
+
+    def observe(self, sim_s: float, wall: float | None = None) -> None:
+        """A vehicle's ``time_boot_ms`` / 1000, just received."""
+        w = time.monotonic() if wall is None else wall
+        err = sim_s - self.at_wall(w)
+        self._last_sim_s = sim_s
+        if not self.synced:
+            self.reanchor(w, sim_s, self.rate)
+            self.synced = True
+            self._sync = (w, sim_s)
+            self._win_start, self._win_err = w, None
+            return
+        self._win_err = err if self._win_err is None else max(self._win_err, err)
+        if w - self._win_start < FOLLOW_WINDOW_S:
+            return
+        err = self._win_err
+        if len(self._errors) < DRIFT_SAMPLES:
+            self._errors.append(err)
+        slew = float(np.clip(err / SLEW_S, -MAX_SLEW * self.rate, MAX_SLEW * self.rate))
+        self.reanchor(w, self.at_wall(w), self.rate + slew)
+        self._win_start, self._win_err = w, None
+
+    def drift(self) -> Drift:
+        e = np.abs(np.array(self._errors)) * 1000
+        behind = 0.0
+        if self._sync is not None:
+            w0, s0 = self._sync
+            behind = (s0 + self.rate * (time.monotonic() - w0) - self.now()) * 1000
+
+        def r(v: float) -> float:
+            return round(float(v), 2)
+
+        if not len(e):
+            return Drift(0, None, None, None, r(behind))
+        return Drift(len(e), r(np.percentile(e, 50)), r(np.percentile(e, 99)), r(e.max()), r(behind))
+
+
+def as_clock(clock: Clock | Callable[[], float]) -> Clock:
+    """A clock object for a clock or a bare ``() -> seconds`` (``time.monotonic`` is the wall clock)."""
+    if isinstance(clock, Clock):
+        return clock
+    if clock is time.monotonic:
+        return WallClock()
+    return CallableClock(clock)
+
+
+async def sleep_until(clock: Clock, t: float) -> None:
+    """Wait on the event loop until ``clock`` reads ``t`` (at once if it already does)."""
+    while True:
+        left = clock.wall_at(t) - time.monotonic()
+        if left <= 0 or clock.now() >= t:
+            return
+        await asyncio.sleep(left)
+
+
+async def sleep(clock: Clock, seconds: float) -> None:
+    """Wait ``seconds`` of ``clock`` time."""
+    await sleep_until(clock, clock.now() + seconds)
+
+
+def describe(clock: Clock) -> dict[str, object]:
+    """What a report says about the time base of its figures."""
+    out: dict[str, object] = {"kind": clock.kind, "rate": clock.rate}
+    if isinstance(clock, SitlClock):
+        out["drift"] = clock.drift().to_dict()
+    return out
