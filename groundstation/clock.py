@@ -24,8 +24,9 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 FOLLOW_WINDOW_S = 0.1  # wall s: one correction per window, from its least delayed time_boot_ms
-SLEW_S = 0.5  # wall s: an error is slewed out with this time constant
-MAX_SLEW = 0.5  # the slewed rate stays within (1 +- this) x the nominal rate: monotonic, never stalled
+SLEW_S = 0.5  # wall s: an error is slewed out with this time constant (critically damped, see SitlClock)
+MIN_RATE = 0.05  # x the nominal rate: the slowest a following clock runs (it never stops or runs back)
+MAX_RATE = 2.0  # x the nominal rate: the fastest, while it catches up
 DRIFT_SAMPLES = 100_000  # corrections kept for the drift statistics (hours at 10 per second)
 
 
@@ -122,10 +123,15 @@ class SitlClock(ScaledClock):
 
     Before the first observation it runs at ``rate`` from its creation. The first observation
     sets it (the simulator starts its clock once its process has started, after gs's clock was
-    made); later ones only slew its rate, by at most ``MAX_SLEW``, so it never runs backwards and
-    every deadline already set still comes. A message can only arrive late, so each window of
-    ``FOLLOW_WINDOW_S`` corrects toward its least delayed sample (the largest simulator-minus-gs
-    difference), not toward one a busy moment held up.
+    made); later ones only trim its rate, so it never runs backwards and every deadline already
+    set still comes. A message can only arrive late, so each window of ``FOLLOW_WINDOW_S``
+    corrects toward its least delayed sample (the largest simulator-minus-gs difference), not
+    toward one a busy moment held up.
+
+    The trim is proportional and integral: the rate is the simulator's estimated rate plus the
+    error over ``SLEW_S``, and the estimate integrates the error (gain ``1 / (4 SLEW_S**2)``:
+    critically damped). A simulator that cannot keep its speed factor (too many vehicles for
+    the CPU) is then followed at the speed it does keep, with no standing offset.
     """
 
     kind = "sitl"
@@ -139,6 +145,7 @@ class SitlClock(ScaledClock):
         self._sync: tuple[float, float] | None = None  # (wall, clock) at the first observation
         self._errors: list[float] = []
         self._last_sim_s = 0.0
+        self.sim_rate = self.rate  # the simulator's rate as estimated (clock s per wall s)
 
     def observe(self, sim_s: float, wall: float | None = None) -> None:
         """A vehicle's ``time_boot_ms`` / 1000, just received."""
@@ -152,13 +159,15 @@ class SitlClock(ScaledClock):
             self._win_start, self._win_err = w, None
             return
         self._win_err = err if self._win_err is None else max(self._win_err, err)
-        if w - self._win_start < FOLLOW_WINDOW_S:
+        dt = w - self._win_start
+        if dt < FOLLOW_WINDOW_S:
             return
         err = self._win_err
         if len(self._errors) < DRIFT_SAMPLES:
             self._errors.append(err)
-        slew = float(np.clip(err / SLEW_S, -MAX_SLEW * self.rate, MAX_SLEW * self.rate))
-        self.reanchor(w, self.at_wall(w), self.rate + slew)
+        lo, hi = MIN_RATE * self.rate, MAX_RATE * self.rate
+        self.sim_rate = float(np.clip(self.sim_rate + err * dt / (4 * SLEW_S**2), lo, hi))
+        self.reanchor(w, self.at_wall(w), float(np.clip(self.sim_rate + err / SLEW_S, lo, hi)))
         self._win_start, self._win_err = w, None
 
     def drift(self) -> Drift:

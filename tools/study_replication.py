@@ -13,11 +13,15 @@ flights, trial folders, report, statistics, plots. It is no claim about humans: 
 participants are models whose differences come from their strategies, their profiles and the
 parameters below, not from people.
 
-The SITL runs at real time (``--sitl-speed 1``) by default: gs's control loop, its pilots and
-its gate timing run on the ground station's wall clock, so a faster simulator does not shorten
-a course (the reference moves at its commanded m/s in wall seconds; only take-off and landing,
-which the autopilots fly, get shorter) and the vehicles would fly the course slower in
-simulated time than commanded.
+The SITL runs at ``DEFAULT_SITL_SPEED`` (6) x real time by default, and gs flies it on
+simulated time (``groundstation.clock.SitlClock``): the control loop ticks 50 times per simulated
+second, the people's lag and the gate times are simulated seconds, so the table's seconds are
+the paper's kind of seconds at any speed. 6 is the largest factor this 2-core machine kept for 4
+drones while other work ran beside it: the gates4 course flown by the auto pilot took 46.3 s of
+simulated time at 1 x and 46.3-46.8 s at 6 x, with no collision and the simulator on schedule
+(at 8 x it was too, on an idle machine, but under load it fell behind by up to 17 s of 64 and
+the swarm held meanwhile; at 12 x it fell behind even idle). A flight report's ``sitl_run``
+says whether the simulator kept up (``overruns``) and its ``clock`` how closely gs followed it.
 
 Run: ``python tools/study_replication.py [--participants 3] [--runs 5] [--out DIR]``. The folder
 is resumable: run it again to fly what is unfinished (``--fresh`` starts over).
@@ -36,6 +40,8 @@ import yaml
 # name, strategy, lag on run 1 (s), motor noise on run 1, learning per run. The first three control x and y by
 # velocity; S4 and S5 by position, which is much slower here (each re-grip holds the swarm: a synthetic `common`
 # operator passed 3 of the 4 gates in 184 s), so they only fly with --participants 4 or 5.
+DEFAULT_SITL_SPEED = 6.0  # x real time (see above)
+
 PARTICIPANTS = (
     ("S1", "rotation-velocity", 0.45, 1.5, 0.10),
     ("S2", "right-velocity", 0.35, 1.0, 0.08),
@@ -73,7 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--course", default="gates4", help="built-in course or course file (default gates4)")
     ap.add_argument("--drones", type=int, default=4)
     ap.add_argument("--timeout", type=float, default=240.0, help="give up a trial's course after this long (s)")
-    ap.add_argument("--sitl-speed", type=float, default=1.0, help="simulation speed factor (see above: keep 1)")
+    ap.add_argument("--sitl-speed", type=float, default=DEFAULT_SITL_SPEED,
+                    help=f"simulation speed factor, x real time (default {DEFAULT_SITL_SPEED:g})")  # fmt: skip
     ap.add_argument("--out", type=Path, default=Path("replication"), help="work folder (default ./replication)")
     ap.add_argument("--fresh", action="store_true", help="delete the work folder first")
     ap.add_argument("--no-plots", action="store_true")

@@ -228,12 +228,21 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
         if launch is not None:
             launch.stop()
     if summary_path is not None and summary_path.exists():
-        truth = json.loads(summary_path.read_text())["collisions"]
+        sitl = json.loads(summary_path.read_text())
+        truth = sitl["collisions"]
         report["sitl_collisions"] = {
             "total": truth["total"] - truth["drone"],  # drone-drone events are listed once per vehicle
             "drone_drone": truth["drone"],
             "drone_obstacle": truth["obstacle"],
             "hard_landing": truth["hard_landing"],
+        }
+        # Whether the simulator kept its speed (overruns: it fell a quarter wall second behind and
+        # dropped the backlog), and the setpoint rates it received, per simulated second.
+        report["sitl_run"] = {
+            "speed": args.sitl_speed,
+            "sim_time_s": sitl.get("sim_time_s"),
+            "overruns": sitl.get("overruns"),
+            "setpoint_rate_hz": [v.get("setpoint_rate_hz") for v in sitl.get("vehicles", [])],
         }
     return report
 

@@ -262,6 +262,10 @@ class SwarmLoop:
                 if delay > SPIN_S:
                     await asyncio.sleep(delay - SPIN_S)
                     self.stats.timer_late_s.append(loop.time() - (wall_deadline - SPIN_S))
+                elif delay <= 0:
+                    # Behind (the ticks catch up, so the reference keeps its clock-time pace): let
+                    # telemetry and the other tasks in between, or a busy moment starves them.
+                    await asyncio.sleep(0)
                 await self._until(deadline)
                 self.stats.jitter_s.append((clock.now() - deadline) / clock.rate)
                 self.stats.ticks += 1

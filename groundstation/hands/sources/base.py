@@ -117,7 +117,10 @@ class TaskSource(Source):
 
     async def _step_at(self, rate_hz: float, step: Callable[[float], object]) -> None:
         """Call ``step(now)`` on absolute deadlines at ``rate_hz`` of the source's clock (no drift)
-        while running."""
+        while running. Behind by more than a period, it skips the missed steps, as a tracker drops
+        frames (a burst would stamp them all with one time), and it always lets the event loop's
+        other tasks run in between: at a fast clock's rate a busy moment would otherwise keep
+        the control loop and the setpoint stream from running at all."""
         period = 1.0 / rate_hz
         t0 = self.clock()
         k = 0
@@ -126,6 +129,9 @@ class TaskSource(Source):
             delay = t0 + k * period - self.clock()
             if delay > 0:
                 await clocks.sleep_until(self.time_base, t0 + k * period)
+            else:
+                k += int(-delay // period)
+                await asyncio.sleep(0)
             step(self.clock())
 
 

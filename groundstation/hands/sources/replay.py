@@ -74,6 +74,8 @@ class ReplaySource(HandSource, TaskSource):
                 delay = due - self.clock()
                 if delay > 0:
                     await sleep_until(self.time_base, due)
+                else:
+                    await asyncio.sleep(0)  # behind: still let the control loop run in between
                 # Re-stamped on this source's clock: a consumer measures age against it.
                 self.publish(HandFrame(self.clock(), f.right, f.left, None))
             if not self.loop:
