@@ -16,6 +16,7 @@ will read a given time, so a task waits for a clock deadline on the event loop's
 from __future__ import annotations
 
 import asyncio
+import collections
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -24,6 +25,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 FOLLOW_WINDOW_S = 0.1  # wall s: one correction per window, from its least delayed time_boot_ms
+FOLLOW_HISTORY_S = 1.0  # wall s: the windows whose times bound the simulator's schedule
 SLEW_S = 0.5  # wall s: an error is slewed out with this time constant (critically damped, see SitlClock)
 MIN_RATE = 0.05  # x the nominal rate: the slowest a following clock runs (it never stops or runs back)
 MAX_RATE = 2.0  # x the nominal rate: the fastest, while it catches up
@@ -121,17 +123,22 @@ class SitlClock(ScaledClock):
     """Simulated time of a SITL running at ``rate`` x real time, followed from the vehicles'
     ``time_boot_ms`` (all vehicles of the bundled simulator share one simulation time).
 
-    Before the first observation it runs at ``rate`` from its creation. The first observation
-    sets it (the simulator starts its clock once its process has started, after gs's clock was
-    made); later ones only trim its rate, so it never runs backwards and every deadline already
-    set still comes. A message can only arrive late, so each window of ``FOLLOW_WINDOW_S``
-    corrects toward its least delayed sample (the largest simulator-minus-gs difference), not
-    toward one a busy moment held up.
+    The simulator steps its frames on a schedule, ``rate`` x the wall time since its start; a
+    busy moment puts it behind (it catches up by stepping frames back to back), and a quarter of
+    a wall second behind it drops the backlog (an overrun: the schedule itself moves back). It is
+    never ahead of its schedule, and a message only arrives late, so every time heard, projected
+    forward at the simulator's rate, is a lower bound of the schedule: the clock follows the
+    highest bound of the last ``FOLLOW_HISTORY_S`` (each window of ``FOLLOW_WINDOW_S`` keeps its
+    least delayed time). A lag the simulator catches up on, or a message held up, then moves
+    the clock not at all; an overrun does, once it is older than the history.
 
-    The trim is proportional and integral: the rate is the simulator's estimated rate plus the
-    error over ``SLEW_S``, and the estimate integrates the error (gain ``1 / (4 SLEW_S**2)``:
-    critically damped). A simulator that cannot keep its speed factor (too many vehicles for
-    the CPU) is then followed at the speed it does keep, with no standing offset.
+    Before the first time heard the clock runs at ``rate`` from its creation; the first sets it
+    (the simulator starts its clock once its process has started). Later ones only trim its
+    rate, so it never runs backwards and every deadline already set still comes: the rate is
+    the simulator's estimated rate plus the error over ``SLEW_S``, and the estimate integrates
+    the error (``1 / (4 SLEW_S**2)``, critically damped without the history's delay), so a
+    simulator that cannot keep its speed factor (too many vehicles for the CPU) is followed at
+    the speed it does keep.
     """
 
     kind = "sitl"
@@ -140,35 +147,39 @@ class SitlClock(ScaledClock):
     def __init__(self, rate: float, start_wall: float | None = None) -> None:
         super().__init__(rate, 0.0, start_wall)
         self.synced = False
+        self.sim_rate = self.rate  # the simulator's rate as estimated (clock s per wall s)
         self._win_start = 0.0
-        self._win_err: float | None = None
+        self._win_best: tuple[float, float] | None = None  # (wall, sim s) of the window's least delayed time
+        self._bounds: collections.deque[tuple[float, float]] = collections.deque()
         self._sync: tuple[float, float] | None = None  # (wall, clock) at the first observation
         self._errors: list[float] = []
-        self._last_sim_s = 0.0
-        self.sim_rate = self.rate  # the simulator's rate as estimated (clock s per wall s)
 
     def observe(self, sim_s: float, wall: float | None = None) -> None:
         """A vehicle's ``time_boot_ms`` / 1000, just received."""
         w = time.monotonic() if wall is None else wall
-        err = sim_s - self.at_wall(w)
-        self._last_sim_s = sim_s
         if not self.synced:
             self.reanchor(w, sim_s, self.rate)
             self.synced = True
             self._sync = (w, sim_s)
-            self._win_start, self._win_err = w, None
+            self._win_start, self._win_best = w, (w, sim_s)
             return
-        self._win_err = err if self._win_err is None else max(self._win_err, err)
+        best = self._win_best
+        if best is None or sim_s - self.sim_rate * w > best[1] - self.sim_rate * best[0]:
+            self._win_best = best = (w, sim_s)
         dt = w - self._win_start
         if dt < FOLLOW_WINDOW_S:
             return
-        err = self._win_err
         if len(self._errors) < DRIFT_SAMPLES:
-            self._errors.append(err)
+            self._errors.append(best[1] - self.at_wall(best[0]))  # the simulator's time less gs's, as heard
+        self._bounds.append(best)
+        while self._bounds[0][0] < w - FOLLOW_HISTORY_S:
+            self._bounds.popleft()
+        schedule = max(s + self.sim_rate * (w - wi) for wi, s in self._bounds)
+        err = schedule - self.at_wall(w)
         lo, hi = MIN_RATE * self.rate, MAX_RATE * self.rate
-        self.sim_rate = float(np.clip(self.sim_rate + err * dt / (4 * SLEW_S**2), lo, hi))
+        self.sim_rate = float(np.clip(self.sim_rate + err * dt / (4 * SLEW_S**2), lo, self.rate))
         self.reanchor(w, self.at_wall(w), float(np.clip(self.sim_rate + err / SLEW_S, lo, hi)))
-        self._win_start, self._win_err = w, None
+        self._win_start, self._win_best = w, None
 
     def drift(self) -> Drift:
         e = np.abs(np.array(self._errors)) * 1000

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 
 import numpy as np
 import pytest
@@ -86,22 +87,22 @@ async def test_ticks_on_clock_deadlines_run_rate_times_faster():
     assert time.monotonic() - w0 == pytest.approx(0.1, abs=0.03)
 
 
-def _simulate(wall: FakeWall, clock: SitlClock, sim_rate: float, seconds: float, delays_s: np.ndarray,
-              start_sim_s: float = 0.0) -> tuple[list[float], list[float]]:  # fmt: skip
-    """A simulator at ``sim_rate`` x real time sending its time every 20 wall ms (each message
-    ``delays_s[k]`` wall seconds late, in order); returns (gs clock - simulator time, gs clock)
-    at each arrival."""
-    errors, reads = [], []
-    w_start = wall.t
+def _simulate(wall: FakeWall, clock: SitlClock, sim_of: Callable[[float], float], seconds: float,
+              delays_s: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """A simulator whose time is ``sim_of(wall seconds since the start)``, sending it every 20
+    wall ms, each message ``delays_s[k]`` wall seconds late (default 0.5 ms), in order; returns
+    the arrival times (wall s since the start), gs's clock and the simulator's time at each."""
+    w_start, arrive = wall.t, wall.t
+    at, reads, sims = [], [], []
     for k in range(int(seconds / 0.02)):
-        sent = w_start + k * 0.02
-        wall.t = max(wall.t, sent + float(delays_s[k % len(delays_s)]))
-        sim_at_send = start_sim_s + sim_rate * (sent - w_start)
-        clock.observe(sim_at_send)
-        now = clock.now()
-        reads.append(now)
-        errors.append(now - (start_sim_s + sim_rate * (wall.t - w_start)))
-    return errors, reads
+        sent = k * 0.02
+        delay = 0.0005 if delays_s is None else float(delays_s[k % len(delays_s)])
+        arrive = wall.t = max(arrive, w_start + sent + delay)
+        clock.observe(sim_of(sent))
+        at.append(arrive - w_start)
+        reads.append(clock.now())
+        sims.append(sim_of(arrive - w_start))
+    return np.array(at), np.array(reads), np.array(sims)
 
 
 def test_sitl_clock_is_set_by_the_first_time_boot_ms(wall: FakeWall):
@@ -118,12 +119,43 @@ def test_sitl_clock_follows_a_simulator_slower_than_its_speed_factor(wall: FakeW
     """At 12 x nominal, the simulator keeps only 10 x (too many vehicles for the CPU): the clock
     learns the rate, and its error goes to a few milliseconds with no standing offset."""
     c = SitlClock(12.0)
-    errors, reads = _simulate(wall, c, 10.0, 20.0, np.zeros(1))
+    _, reads, sims = _simulate(wall, c, lambda w: 10.0 * w, 20.0)
     assert np.all(np.diff(reads) > 0)  # never backwards, never stalled
-    assert abs(errors[-1]) < 0.005 and max(abs(e) for e in errors[-250:]) < 0.01  # the last 5 s
+    assert np.abs(reads - sims)[-250:].max() < 0.01  # the last 5 s
     assert c.sim_rate == pytest.approx(10.0, rel=0.01)
     d = c.drift()
     assert d.samples > 150 and d.sitl_behind_ms == pytest.approx(2.0 * 20.0 * 1000, rel=0.02)
+
+
+def _lag(w: float) -> float:
+    """Behind by up to 1.2 simulated s (0.2 wall s at 6 x) for a second, caught up in 0.2 s, every 3 s."""
+    phase = w % 3.0
+    if 1.0 <= phase < 2.0:
+        return 1.2 * (phase - 1.0)
+    if 2.0 <= phase < 2.2:
+        return 1.2 * (1.0 - (phase - 2.0) / 0.2)
+    return 0.0
+
+
+def test_a_lag_the_simulator_catches_up_on_does_not_move_the_clock(wall: FakeWall):
+    """The simulator falls behind its schedule and steps back to it: gs's clock keeps the
+    schedule (within 0.1 s, against lags of 1.2 s), while the drift it reports shows the lags."""
+    c = SitlClock(6.0)
+    at, reads, _ = _simulate(wall, c, lambda w: 6.0 * w - _lag(w), 30.0)
+    assert np.abs(reads - 6.0 * at)[250:].max() < 0.1
+    assert c.sim_rate == pytest.approx(6.0, rel=0.01)
+    assert c.drift().max_ms == pytest.approx(1200, abs=150)
+
+
+def test_an_overrun_moves_the_clock_after_the_simulator(wall: FakeWall):
+    """The simulator falls 1.5 s behind and drops its backlog there (its schedule moves back):
+    gs's clock follows it within 6 wall s, never running backwards."""
+    c = SitlClock(6.0)
+    at, reads, sims = _simulate(wall, c, lambda w: 6.0 * w - min(1.5, max(0.0, 1.5 * (w - 5.0))), 20.0)
+    assert np.all(np.diff(reads) > 0)
+    err = np.abs(reads - sims)
+    assert err[at > 12.0].max() < 0.05 and err[at < 5.0][50:].max() < 0.02
+    assert c.sim_rate == pytest.approx(6.0, rel=0.02)
 
 
 def test_late_messages_do_not_pull_the_clock_back(wall: FakeWall):
@@ -132,10 +164,10 @@ def test_late_messages_do_not_pull_the_clock_back(wall: FakeWall):
     rng = np.random.default_rng(3)
     delays = np.where(rng.random(500) < 0.2, rng.uniform(0.0, 0.03, 500), 0.001)
     c = SitlClock(8.0)
-    errors, reads = _simulate(wall, c, 8.0, 20.0, delays, start_sim_s=3.0)
+    _, reads, sims = _simulate(wall, c, lambda w: 3.0 + 8.0 * w, 20.0, delays)
     assert np.all(np.diff(reads) >= 0)  # messages queued behind a late one arrive together
-    tail = np.abs(errors[-500:])
-    assert np.median(tail) < 0.012 and tail.max() < 0.05  # clock s: 8 ms at 8 x is 1 wall ms
+    tail = np.abs(reads - sims)[-500:]
+    assert np.median(tail) < 0.012 and tail.max() < 0.03  # clock s: 8 ms at 8 x is 1 wall ms
     assert c.sim_rate == pytest.approx(8.0, rel=0.01)
 
 

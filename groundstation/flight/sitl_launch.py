@@ -15,6 +15,9 @@ from pathlib import Path
 from groundstation.link.frames import Geodetic
 
 SITL_ORIGIN = Geodetic(47.397742, 8.545594, 488.0)  # the simulator's default origin
+# The CPUs this process may use before it pins itself to one (see separate_cpus): read once, so a
+# second launch from the same process (a study's next trial) still splits them.
+_CPUS = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
 
 
 def free_udp_block(count: int) -> int:
@@ -40,11 +43,13 @@ def separate_cpus(sim_pid: int) -> None:
 
     Each setpoint burst wakes the simulator; the kernel wakes a socket reader on the writer's
     CPU, so a simulator sharing it preempts the control tick in the middle of its sends. With
-    two or more CPUs, gs keeps the first and the simulator gets the others.
+    two or more CPUs, gs keeps the first and the simulator gets the others. The CPUs are those
+    the process had before its first launch pinned it: read afresh, a later launch found only
+    gs's own CPU and left the simulator on it.
     """
     if not hasattr(os, "sched_setaffinity"):
         return
-    cpus = sorted(os.sched_getaffinity(0))
+    cpus = _CPUS
     if len(cpus) < 2:
         return
     with contextlib.suppress(OSError):
