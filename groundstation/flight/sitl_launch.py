@@ -38,23 +38,35 @@ def free_udp_block(count: int) -> int:
     raise OSError("no free block of UDP ports")
 
 
-def separate_cpus(sim_pid: int) -> None:
+def separate_cpus(sim_pid: int) -> bool:
     """Keep the simulator off the ground station's CPU, as if the vehicles were elsewhere.
 
     Each setpoint burst wakes the simulator; the kernel wakes a socket reader on the writer's
     CPU, so a simulator sharing it preempts the control tick in the middle of its sends. With
     two or more CPUs, gs keeps the first and the simulator gets the others. The CPUs are those
     the process had before its first launch pinned it: read afresh, a later launch found only
-    gs's own CPU and left the simulator on it.
+    gs's own CPU and left the simulator on it. True if this process was pinned (see
+    :func:`release_cpus`).
     """
     if not hasattr(os, "sched_setaffinity"):
-        return
+        return False
     cpus = _CPUS
     if len(cpus) < 2:
-        return
-    with contextlib.suppress(OSError):
+        return False
+    try:
         os.sched_setaffinity(sim_pid, set(cpus[1:]))
         os.sched_setaffinity(0, {cpus[0]})
+    except OSError:
+        return False
+    return True
+
+
+def release_cpus() -> None:
+    """Give this process back every CPU it had before :func:`separate_cpus` (its simulator has
+    stopped): children it starts later inherit its CPUs, and pinned they would share one."""
+    if len(_CPUS) > 1:
+        with contextlib.suppress(OSError):
+            os.sched_setaffinity(0, set(_CPUS))
 
 
 @dataclass
@@ -63,6 +75,7 @@ class SitlLaunch:
     gcs_port: int
     api_base_port: int
     summary_path: Path
+    pinned: bool = False  # this process was pinned to its own CPU for this simulator
 
     @property
     def connection(self) -> str:
@@ -75,6 +88,9 @@ class SitlLaunch:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
+        if self.pinned:
+            release_cpus()
+            self.pinned = False
 
 
 def launch_sitl(drones: int, autopilot: str = "px4", speed: float = 1.0, world: Path | None = None,
@@ -101,6 +117,5 @@ def launch_sitl(drones: int, autopilot: str = "px4", speed: float = 1.0, world: 
     if world is not None:
         cmd += ["--world", str(world)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    if pin:
-        separate_cpus(proc.pid)
-    return SitlLaunch(proc, gcs_port, base, summary)
+    pinned = separate_cpus(proc.pid) if pin else False
+    return SitlLaunch(proc, gcs_port, base, summary, pinned)
