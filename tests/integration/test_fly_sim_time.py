@@ -50,7 +50,8 @@ def test_course_on_simulated_time_agrees_with_real_time(tmp_path: Path, capsys: 
         assert r["course"]["completed"], r["course"]
         assert r["collisions"]["total"] == 0 and r["sitl_collisions"]["total"] == 0
         assert r["loop"]["rate_hz"] == pytest.approx(50.0, abs=0.5)  # per second of the report's clock
-        assert all(48 <= v["setpoint_rate_hz"] <= 56 for v in r["vehicles"])
+        assert all(48 <= v["setpoint_rate_hz"] <= 56 for v in r["vehicles"])  # sent, per second of the clock
+        assert all(48 <= hz <= 53 for hz in r["sitl_run"]["setpoint_rate_hz"])  # received, per simulated second
         assert all(not v["armed_at_end"] and v["landed"] for v in r["vehicles"])
     t_real, t_fast = real["course"]["time_s"], fast["course"]["time_s"]
     assert t_fast == pytest.approx(t_real, rel=0.10)
@@ -64,4 +65,5 @@ def test_course_on_simulated_time_agrees_with_real_time(tmp_path: Path, capsys: 
     with capsys.disabled():
         print(f"\n  gates2 x 4: course {t_real} s at 1 x ({real['wall_s']} s wall), {t_fast} s at {k:g} x "
               f"({fast['wall_s']} s wall); clock drift p50 {drift['p50_ms']} ms, p99 {drift['p99_ms']} ms, "
-              f"simulator behind its speed by {drift['sitl_behind_ms']} ms")  # fmt: skip
+              f"simulator behind its speed by {drift['sitl_behind_ms']} ms "
+              f"({fast['sitl_run']['overruns']} overruns)")  # fmt: skip

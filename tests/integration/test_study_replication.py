@@ -74,7 +74,8 @@ def test_replication_3_participants_2_conditions_5_runs(tmp_path: Path, capsys: 
         r = json.loads(rp.read_text())
         assert r["clock"]["kind"] == "sitl" and r["clock"]["rate"] == DEFAULT_SITL_SPEED, rp
         assert r["collisions"]["total"] == r["sitl_collisions"]["total"], rp
-        assert all(48 <= v["setpoint_rate_hz"] <= 56 for v in r["vehicles"]), rp  # per simulated second
+        # the setpoints each vehicle received per simulated second, as the simulator counted them
+        assert all(47 <= hz <= 54 for hz in r["sitl_run"]["setpoint_rate_hz"]), rp
     # a hand trial: calibrated first, flown through the profile, its frames recorded at 60 Hz of simulated time
     trials = root / "participants" / "S1" / "trials"
     hand = next(d for d in sorted(trials.iterdir()) if "-H-" in d.name)

@@ -1,6 +1,7 @@
 """``gs study run`` against the real SITL: trials flown through gs fly's headless flight into the
 study folder; interrupted mid-trial (SIGINT, as Ctrl-C) and restarted, it resumes at that trial
-with the earlier one intact; ``gs study report`` then reads the folder."""
+with the earlier one intact; ``gs study report`` then reads the folder. The SITL runs at 6 x real
+time (the study's ``sitl_speed``), gs on simulated time."""
 
 from __future__ import annotations
 
@@ -35,6 +36,7 @@ conditions:
 runs_per_condition: 1
 course: gate1.yaml
 drones: 1
+sitl_speed: 6
 timeout_s: 60
 """
 
@@ -59,6 +61,7 @@ def test_study_run_interrupted_and_resumed(tmp_path: Path):
     assert report["format"] == "gs-flight-report" and report["version"] == 1 and report["course"]["completed"]
     meta = json.loads((trials / "01-H-1" / "trial.json").read_text())
     assert meta["flown_by"] == "auto" and meta["input"] == "hand" and meta["tlog"].endswith(".tlog")
+    assert report["clock"]["kind"] == "sitl" and report["clock"]["rate"] == 6.0
     assert (tmp_path / "e2e" / meta["tlog"]).stat().st_size > 10_000
 
     # interrupt the second trial while it flies
@@ -66,7 +69,7 @@ def test_study_run_interrupted_and_resumed(tmp_path: Path):
     deadline = time.monotonic() + 30
     while not list((trials / "02-R-1").glob("*.tlog")) and time.monotonic() < deadline:
         time.sleep(0.2)
-    time.sleep(2.0)
+    time.sleep(0.5)  # the fleet is up: the vehicles are being found or taking off (the flight takes ~3 s here)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=40)
     assert proc.returncode == 130, err[-2000:]
