@@ -9,7 +9,7 @@ import socket
 import subprocess
 import sys
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from groundstation.link.frames import Geodetic
@@ -75,7 +75,7 @@ class SitlLaunch:
     gcs_port: int
     api_base_port: int
     summary_path: Path
-    pinned: bool = False  # this process was pinned to its own CPU for this simulator
+    pinned: bool = field(default=False, kw_only=True)  # this process was pinned to its own CPU for this simulator
 
     @property
     def connection(self) -> str:
@@ -118,4 +118,4 @@ def launch_sitl(drones: int, autopilot: str = "px4", speed: float = 1.0, world: 
         cmd += ["--world", str(world)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     pinned = separate_cpus(proc.pid) if pin else False
-    return SitlLaunch(proc, gcs_port, base, summary, pinned)
+    return SitlLaunch(proc, gcs_port, base, summary, pinned=pinned)

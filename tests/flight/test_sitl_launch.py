@@ -25,7 +25,7 @@ def test_every_launch_of_a_process_gets_the_simulator_its_own_cpus():
         for _ in range(2):
             child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(5)"])
             try:
-                launch = SitlLaunch(child, 0, 0, Path("unused"), separate_cpus(child.pid))
+                launch = SitlLaunch(child, 0, 0, Path("unused"), pinned=separate_cpus(child.pid))
                 assert sorted(os.sched_getaffinity(child.pid)) == cpus[1:]
                 assert sorted(os.sched_getaffinity(0)) == cpus[:1]
                 launch.stop()
