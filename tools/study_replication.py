@@ -15,13 +15,18 @@ parameters below, not from people.
 
 The SITL runs at ``DEFAULT_SITL_SPEED`` (6) x real time by default, and gs flies it on
 simulated time (``groundstation.clock.SitlClock``): the control loop ticks 50 times per simulated
-second, the people's lag and the gate times are simulated seconds, so the table's seconds are
-the paper's kind of seconds at any speed. 6 is the largest factor this 2-core machine kept for 4
-drones while other work ran beside it: the gates4 course flown by the auto pilot took 46.3 s of
-simulated time at 1 x and 46.3-46.8 s at 6 x, with no collision and the simulator on schedule
-(at 8 x it was too, on an idle machine, but under load it fell behind by up to 17 s of 64 and
-the swarm held meanwhile; at 12 x it fell behind even idle). A flight report's ``sitl_run``
-says whether the simulator kept up (``overruns``) and its ``clock`` how closely gs followed it.
+second, the people's lag, their hand and stick rates and the gate times are simulated seconds,
+so the table's seconds are the paper's kind of seconds at any speed. 6 is the largest factor
+this 2-core machine kept for 4 drones with other work running beside it: gates4 flown by the
+auto pilot took 46.28 s of simulated time at 1 x and 46.29-46.82 s at 6 x, with no collision
+and the simulator on schedule; at 8 x it was too on an idle machine, but under load the
+simulator fell up to 17 s of 64 behind and the swarm held meanwhile; at 12 x it kept only about
+10 x even idle. The default study (3 x 2 x 5, gates4, 4 drones) took 412 s of wall time at 6 x
+(about 39 min at 1 x): H 71-74 s and R 50-51 s per run, as at 1 x, every course completed, no
+collision, no simulator overrun, gs's clock within 2 ms (median) of the vehicles' time_boot_ms.
+A flight report's ``sitl_run`` says whether the simulator kept up (``overruns``) and its
+``clock`` how closely gs followed it; PX4's offboard-loss timeout (1 simulated second) is a
+sixth of a wall second at 6 x, so a machine busier than this one wants a lower ``--sitl-speed``.
 
 Run: ``python tools/study_replication.py [--participants 3] [--runs 5] [--out DIR]``. The folder
 is resumable: run it again to fly what is unfinished (``--fresh`` starts over).
