@@ -22,6 +22,7 @@ from groundstation.hands.frame import HandFrame
 from groundstation.swarm.leader import DofCommand
 
 RATE_WINDOW_S = 2.0
+CATCH_UP_STEPS = 5  # a task source this many periods behind skips to now instead of catching up
 
 
 @dataclass(frozen=True)
@@ -117,10 +118,10 @@ class TaskSource(Source):
 
     async def _step_at(self, rate_hz: float, step: Callable[[float], object]) -> None:
         """Call ``step(now)`` on absolute deadlines at ``rate_hz`` of the source's clock (no drift)
-        while running. Behind by more than a period, it skips the missed steps, as a tracker drops
-        frames (a burst would stamp them all with one time), and it always lets the event loop's
-        other tasks run in between: at a fast clock's rate a busy moment would otherwise keep
-        the control loop and the setpoint stream from running at all."""
+        while running. A step that is late lets the event loop's other tasks run first: at a fast
+        clock's rate a busy moment would otherwise keep the control loop and the setpoint stream
+        from running at all. Behind by more than ``CATCH_UP_STEPS`` periods (a stall), it skips
+        the missed steps, as a tracker drops frames, rather than rendering them in a burst."""
         period = 1.0 / rate_hz
         t0 = self.clock()
         k = 0
@@ -130,7 +131,8 @@ class TaskSource(Source):
             if delay > 0:
                 await clocks.sleep_until(self.time_base, t0 + k * period)
             else:
-                k += int(-delay // period)
+                if -delay > CATCH_UP_STEPS * period:
+                    k += int(-delay // period)
                 await asyncio.sleep(0)
             step(self.clock())
 
