@@ -298,7 +298,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     src.add_argument("--connect", action="append", metavar="URL", help="fly real endpoints (repeatable)")
     p.add_argument("--drones", type=int, default=0, help="with --connect: how many vehicles to wait for")
     p.add_argument("--autopilot", default="px4", help="with --sitl: px4, ardupilot or a comma list")
-    p.add_argument("--sitl-speed", type=float, default=1.0, help="with --sitl: simulation speed factor")
+    p.add_argument("--sitl-speed", type=float, default=1.0,
+                   help="with --sitl: simulation speed, x real time (headless: flown on simulated time)")  # fmt: skip
     p.add_argument("--course", default="gates4", help="course name or YAML file (default gates4); '' for none")
     p.add_argument("--profile", help="operator profile for hand input (see 'gs profile list')")
     p.add_argument("--profiles-dir", help="profiles folder")
