@@ -10,6 +10,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from groundstation.clock import WallClock
 from groundstation.link.fleet import Outcome
 from groundstation.tui.session import FlightSession
 
@@ -26,6 +27,7 @@ class ScriptedFleet:
         self.intents = dict.fromkeys(self.vehicles, 0)
         self.alerts: list[str] = []
         self.alert_log: list[tuple[int, str]] = []
+        self.clock = WallClock()
 
     def now(self) -> float:
         return time.monotonic()

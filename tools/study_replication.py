@@ -13,11 +13,20 @@ flights, trial folders, report, statistics, plots. It is no claim about humans: 
 participants are models whose differences come from their strategies, their profiles and the
 parameters below, not from people.
 
-The SITL runs at real time (``--sitl-speed 1``) by default: gs's control loop, its pilots and
-its gate timing run on the ground station's wall clock, so a faster simulator does not shorten
-a course (the reference moves at its commanded m/s in wall seconds; only take-off and landing,
-which the autopilots fly, get shorter) and the vehicles would fly the course slower in
-simulated time than commanded.
+The SITL runs at ``DEFAULT_SITL_SPEED`` (6) x real time by default, and gs flies it on
+simulated time (``groundstation.clock.SitlClock``): the control loop ticks 50 times per simulated
+second, the people's lag, their hand and stick rates and the gate times are simulated seconds,
+so the table's seconds are the paper's kind of seconds at any speed. 6 is the largest factor
+this 2-core machine kept for 4 drones with other work running beside it: gates4 flown by the
+auto pilot took 46.28 s of simulated time at 1 x and 46.29-46.82 s at 6 x, with no collision
+and the simulator on schedule; at 8 x it was too on an idle machine, but under load the
+simulator fell up to 17 s of 64 behind and the swarm held meanwhile; at 12 x it kept only about
+10 x even idle. The default study (3 x 2 x 5, gates4, 4 drones) took 412 s of wall time at 6 x
+(about 39 min at 1 x): H 71-74 s and R 50-51 s per run, as at 1 x, every course completed, no
+collision, no simulator overrun, gs's clock within 2 ms (median) of the vehicles' time_boot_ms.
+A flight report's ``sitl_run`` says whether the simulator kept up (``overruns``) and its
+``clock`` how closely gs followed it; PX4's offboard-loss timeout (1 simulated second) is a
+sixth of a wall second at 6 x, so a machine busier than this one wants a lower ``--sitl-speed``.
 
 Run: ``python tools/study_replication.py [--participants 3] [--runs 5] [--out DIR]``. The folder
 is resumable: run it again to fly what is unfinished (``--fresh`` starts over).
@@ -36,6 +45,8 @@ import yaml
 # name, strategy, lag on run 1 (s), motor noise on run 1, learning per run. The first three control x and y by
 # velocity; S4 and S5 by position, which is much slower here (each re-grip holds the swarm: a synthetic `common`
 # operator passed 3 of the 4 gates in 184 s), so they only fly with --participants 4 or 5.
+DEFAULT_SITL_SPEED = 6.0  # x real time (see above)
+
 PARTICIPANTS = (
     ("S1", "rotation-velocity", 0.45, 1.5, 0.10),
     ("S2", "right-velocity", 0.35, 1.0, 0.08),
@@ -73,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--course", default="gates4", help="built-in course or course file (default gates4)")
     ap.add_argument("--drones", type=int, default=4)
     ap.add_argument("--timeout", type=float, default=240.0, help="give up a trial's course after this long (s)")
-    ap.add_argument("--sitl-speed", type=float, default=1.0, help="simulation speed factor (see above: keep 1)")
+    ap.add_argument("--sitl-speed", type=float, default=DEFAULT_SITL_SPEED,
+                    help=f"simulation speed factor, x real time (default {DEFAULT_SITL_SPEED:g})")  # fmt: skip
     ap.add_argument("--out", type=Path, default=Path("replication"), help="work folder (default ./replication)")
     ap.add_argument("--fresh", action="store_true", help="delete the work folder first")
     ap.add_argument("--no-plots", action="store_true")

@@ -9,12 +9,15 @@ import socket
 import subprocess
 import sys
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from groundstation.link.frames import Geodetic
 
 SITL_ORIGIN = Geodetic(47.397742, 8.545594, 488.0)  # the simulator's default origin
+# The CPUs this process may use before it pins itself to one (see separate_cpus): read once, so a
+# second launch from the same process (a study's next trial) still splits them.
+_CPUS = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
 
 
 def free_udp_block(count: int) -> int:
@@ -35,21 +38,35 @@ def free_udp_block(count: int) -> int:
     raise OSError("no free block of UDP ports")
 
 
-def separate_cpus(sim_pid: int) -> None:
+def separate_cpus(sim_pid: int) -> bool:
     """Keep the simulator off the ground station's CPU, as if the vehicles were elsewhere.
 
     Each setpoint burst wakes the simulator; the kernel wakes a socket reader on the writer's
     CPU, so a simulator sharing it preempts the control tick in the middle of its sends. With
-    two or more CPUs, gs keeps the first and the simulator gets the others.
+    two or more CPUs, gs keeps the first and the simulator gets the others. The CPUs are those
+    the process had before its first launch pinned it: read afresh, a later launch found only
+    gs's own CPU and left the simulator on it. True if this process was pinned (see
+    :func:`release_cpus`).
     """
     if not hasattr(os, "sched_setaffinity"):
-        return
-    cpus = sorted(os.sched_getaffinity(0))
+        return False
+    cpus = _CPUS
     if len(cpus) < 2:
-        return
-    with contextlib.suppress(OSError):
+        return False
+    try:
         os.sched_setaffinity(sim_pid, set(cpus[1:]))
         os.sched_setaffinity(0, {cpus[0]})
+    except OSError:
+        return False
+    return True
+
+
+def release_cpus() -> None:
+    """Give this process back every CPU it had before :func:`separate_cpus` (its simulator has
+    stopped): children it starts later inherit its CPUs, and pinned they would share one."""
+    if len(_CPUS) > 1:
+        with contextlib.suppress(OSError):
+            os.sched_setaffinity(0, set(_CPUS))
 
 
 @dataclass
@@ -58,6 +75,7 @@ class SitlLaunch:
     gcs_port: int
     api_base_port: int
     summary_path: Path
+    pinned: bool = field(default=False, kw_only=True)  # this process was pinned to its own CPU for this simulator
 
     @property
     def connection(self) -> str:
@@ -70,6 +88,9 @@ class SitlLaunch:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
+        if self.pinned:
+            release_cpus()
+            self.pinned = False
 
 
 def launch_sitl(drones: int, autopilot: str = "px4", speed: float = 1.0, world: Path | None = None,
@@ -96,6 +117,5 @@ def launch_sitl(drones: int, autopilot: str = "px4", speed: float = 1.0, world: 
     if world is not None:
         cmd += ["--world", str(world)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    if pin:
-        separate_cpus(proc.pid)
-    return SitlLaunch(proc, gcs_port, base, summary)
+    pinned = separate_cpus(proc.pid) if pin else False
+    return SitlLaunch(proc, gcs_port, base, summary, pinned=pinned)

@@ -11,6 +11,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from groundstation.clock import CallableClock, WallClock
 from groundstation.flight.loop import SwarmLoop
 from groundstation.swarm.leader import DofCommand
 from groundstation.swarm.safety import SafetyLimits
@@ -21,6 +22,7 @@ class FakeFleet:
 
     def __init__(self, pos: list[list[float]]) -> None:
         self.t = 0.0
+        self.clock: CallableClock | WallClock = CallableClock(self.now)
         self.pos = np.array(pos, dtype=float)
         self.vel = np.zeros_like(self.pos)
         self.lost = np.zeros(len(self.pos), dtype=bool)
@@ -94,6 +96,8 @@ def test_the_safety_layer_turns_a_non_finite_command_into_a_stop():
 
 def test_a_tick_that_raises_is_reported_once_and_the_loop_goes_on():
     fleet = FakeFleet(SQUARE)
+    fleet.clock = WallClock()  # the loop runs on its own timer here: the telemetry is kept fresh on it
+    fleet.now = fleet.clock.now  # type: ignore[method-assign]
     calls = {"n": 0}
 
     def source(now: float) -> DofCommand:
@@ -107,14 +111,15 @@ def test_a_tick_that_raises_is_reported_once_and_the_loop_goes_on():
 
     def until() -> bool:
         ticks["n"] += 1
-        fleet.step()
+        for v in fleet.vehicles.values():
+            v.state.local_t = fleet.now()
         return ticks["n"] > 12
 
     asyncio.run(loop.run(until, timeout_s=5.0))
     assert loop.stats.errors == 5
     assert len(fleet.alerts) == 1 and "input device gone" in fleet.alerts[0][1] and "holds" in fleet.alerts[0][1]
     assert calls["n"] == 12  # it kept ticking after the failures
-    assert fleet.sp[1].made_s == pytest.approx(fleet.t - 0.02)  # type: ignore[attr-defined]
+    assert fleet.now() - fleet.sp[1].made_s < 0.1  # type: ignore[attr-defined]  # the last tick sent
 
 
 def test_the_hold_brake_keeps_to_the_speed_limit():
