@@ -57,11 +57,22 @@ def _leader_row(app: CalibrationApp, name: str) -> int:
     return next(k for k, line in enumerate(lines) if "@" in line)
 
 
+def _drawn(app: CalibrationApp, name: str) -> bool:
+    """The plot drawn at its laid-out size (a first draw can come before the layout, at the minimum size)."""
+    plot = app.screen.query_one(f"#{name}")
+    return plot.size.height > 6 and len(str(plot.content).splitlines()) == plot.size.height - 2
+
+
 async def test_screen_shows_the_maneuver_then_results_and_saves_the_profile(tmp_path):
     run = _run(tmp_path, speed=12.0)
     app = CalibrationApp(run, "synthetic:common")
     async with app.run_test(size=(80, 24)) as pilot:
-        await _until(pilot, lambda: run.state().maneuver is None and run.state().t_s > 0.5)  # lead-in: at rest
+        # At rest (the lead-in, or "right", which moves the front view's leader sideways only).
+        def at_rest() -> bool:
+            m = run.state().maneuver
+            return run.state().t_s > 0.5 and (m is None or m.name == "right") and _drawn(app, "front")
+
+        await _until(pilot, at_rest)
         rest_row = _leader_row(app, "front")
         await pilot.press("s")  # save does nothing while recording
         # In the "up" maneuver's hold the formation is 1.5 m higher: the leader is drawn higher up.
@@ -69,6 +80,7 @@ async def test_screen_shows_the_maneuver_then_results_and_saves_the_profile(tmp_
         hold = up.start_s + run.schedule.config.rest_s + run.schedule.config.move_s + 0.3
         await _until(pilot, lambda: run.state().t_s > hold)
         await pilot.pause(0.15)
+        assert _drawn(app, "front")
         instruction = str(app.screen.query_one("#instruction").content)
         assert "3/8" in instruction and "UP" in instruction
         assert _leader_row(app, "front") <= rest_row - 2

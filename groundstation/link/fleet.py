@@ -659,7 +659,7 @@ class Fleet:
         entry.streaming = False
         deadline = self.now() + confirm_s
         while True:
-            with contextlib.suppress(CommandTimeout):
+            with contextlib.suppress(CommandTimeout, Superseded):  # Superseded: a later kill took over the send
                 await self.command(sysid, 400, 0, FORCE_DISARM, preempt=True)
             with contextlib.suppress(TimeoutError):
                 await self.wait_until(lambda: not entry.state.armed, min(1.2, max(deadline - self.now(), 0.0)),

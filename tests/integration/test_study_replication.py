@@ -19,15 +19,12 @@ import pytest
 from groundstation.hands.recording import read_recording
 from tools.study_replication import DEFAULT_SITL_SPEED
 
+from .courses import GATE1
+
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(330)]
 
-COURSE = """\
-name: gate1
-start_altitude_m: 3.0                                                          # m
-obstacles:
-  - {type: gate, name: gate1, center: [0, 8, 3.0], width: 6, height: 4, yaw: 0}   # m
-"""
+COURSE = GATE1
 PARTICIPANTS, RUNS = 3, 5
 
 

@@ -15,15 +15,12 @@ from pathlib import Path
 
 import pytest
 
+from .courses import GATE1
+
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(240)]
 
-COURSE = """\
-name: gate1
-start_altitude_m: 3.0                                                          # m
-obstacles:
-  - {type: gate, name: gate1, center: [0, 8, 3.0], width: 6, height: 4, yaw: 0}   # m
-"""
+COURSE = GATE1
 
 STUDY = """\
 format: gs-study

@@ -20,15 +20,11 @@ from groundstation.tui.study_pause import PauseScreen
 from groundstation.tui.study_screen import ScreenFlight, StudyApp
 
 from ..helpers import answer as _answer
+from .courses import GATE1
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(180)]
 
-COURSE = """\
-name: gate1
-start_altitude_m: 3.0                                                          # m
-obstacles:
-  - {type: gate, name: gate1, center: [0, 8, 3.0], width: 6, height: 4, yaw: 0}   # m
-"""
+COURSE = GATE1
 
 STUDY = """\
 format: gs-study

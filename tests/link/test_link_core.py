@@ -165,6 +165,16 @@ async def test_a_kill_is_confirmed_by_the_heartbeat_and_sent_again_until_then():
         await fleet.close()
 
 
+async def test_a_second_kill_while_the_first_is_sent_leaves_both_confirmed():
+    fleet, vehicle = await _fleet_and_vehicle(on_command=lambda m: [0])
+    try:
+        await asyncio.gather(fleet.kill(1), fleet.kill(1))  # the operator's x x, and the gamepad's kill
+        assert [c for c in _commands(vehicle) if c == KILL]
+    finally:
+        await vehicle.stop()
+        await fleet.close()
+
+
 async def test_land_during_take_off_drops_the_take_off_and_leaving_on_an_error_lands():
     fleet, vehicle = await _fleet_and_vehicle(on_command=lambda m: [0], home_after_s=1.0)
     try:
