@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from groundstation.cliutil import OneLineParser
+from groundstation.link.ids import label
 
 if TYPE_CHECKING:
     from groundstation.link.fleet import FleetConfig
@@ -25,7 +26,7 @@ def table(snapshots: list[VehicleSnapshot]) -> str:
     for s in snapshots:
         pos = "-" if s.pos_enu_m is None else "{:.1f},{:.1f},{:.1f}".format(*s.pos_enu_m)
         rows.append([
-            str(s.sysid), s.autopilot, s.mode, "yes" if s.armed else "no", s.landed_state, pos,
+            label(s.sysid), s.autopilot, s.mode, "yes" if s.armed else "no", s.landed_state, pos,
             _fmt(s.battery_voltage_v), _fmt(None if s.battery_remaining is None else 100 * s.battery_remaining, ".0f"),
             "LOST" if s.lost else _fmt(s.heartbeat_age_s), _fmt(100 * s.packet_loss), _fmt(
                 None if s.rtt_s is None else 1000 * s.rtt_s), _fmt(s.rx_rate_hz, ".0f"), s.link,
@@ -45,7 +46,7 @@ async def _run(config: FleetConfig, seconds: float) -> int:
             return 1
         sys.stdout.write(table(snaps) + "\n")
         for alert in fleet.alerts:
-            sys.stdout.write(f"alert: vehicle {alert.sysid}: {alert.text}\n")
+            sys.stdout.write(f"alert: vehicle {label(alert.sysid)}: {alert.text}\n")
         c = fleet.link_counters()
         sys.stdout.write(
             f"link: {c['rx_messages']} messages in, {c['rx_dropped']} refused ({c['rx_bad']} bad frames, "

@@ -93,7 +93,9 @@ def build_parser(prog: str = "gs sitl") -> argparse.ArgumentParser:
         description="Bundled multi-vehicle quadrotor SITL speaking MAVLink 2 like PX4 and ArduPilot.",
         epilog=(
             "Ports (as PX4 multi-vehicle SITL): vehicle i (sysid i+1) sends to the GCS port from local "
-            "port GCS_LOCAL_BASE+i and to API port API_BASE+i from local port API_LOCAL_BASE+i."
+            "port GCS_LOCAL_BASE+i and to API port API_BASE+i from local port API_LOCAL_BASE+i. "
+            "One MAVLink network holds 254 vehicles: with more, the vehicles are split into networks "
+            "of NETWORK_SIZE, network n sending to GCS port + n with system ids from SYSID_START again."
         ),
     )
     p.add_argument("--drones", type=_positive_int(1024), default=1, help="number of vehicles (default 1)")
@@ -143,6 +145,12 @@ def build_parser(prog: str = "gs sitl") -> argparse.ArgumentParser:
         help="system id of the first vehicle (default 1), like PX4's instance numbering",
     )
     p.add_argument(
+        "--network-size",
+        type=_positive_int(254),
+        help="vehicles per GCS network, each with its own GCS port and system ids "
+        "(default: up to 254 in one; more are split evenly)",
+    )
+    p.add_argument(
         "--signing-key",
         metavar="PASSPHRASE",
         help="MAVLink 2 signing: sign all messages, accept only messages signed with this key",
@@ -172,6 +180,13 @@ def main(argv: Sequence[str] | None = None, prog: str = "gs sitl") -> int:
             parser.error(f"argument --{port_arg.replace('_', '-')}: expected a port in 1..65535")
     if args.api_base_port + args.drones - 1 > 65535:
         parser.error("argument --api-base-port: the API ports of all drones must fit below 65536")
+    if args.network_size is None:
+        from sitl.networks import balanced_network_size
+
+        args.network_size = balanced_network_size(args.drones)
+    networks = -(-args.drones // args.network_size)
+    if args.gcs_port + networks - 1 > 65535:
+        parser.error(f"argument --gcs-port: the GCS ports of all {networks} networks must fit below 65536")
 
     from sitl import geo
     from sitl.airframe import load_airframe
@@ -205,6 +220,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "gs sitl") -> int:
         gust_std_mps=args.gusts,
         seed=args.seed,
         first_sysid=args.sysid_start,
+        network_size=args.network_size,
     )
     sim = Simulation(config)
     for name, value in args.param:
@@ -239,15 +255,16 @@ def main(argv: Sequence[str] | None = None, prog: str = "gs sitl") -> int:
 
     signal.signal(signal.SIGINT, stop)
     signal.signal(signal.SIGTERM, stop)
-    if not args.quiet and args.drones > 254:
-        sys.stderr.write(
-            f"{prog}: warning: more than 254 drones: system ids repeat from vehicle 255 on "
-            "(255 -> sysid 1); tell those vehicles apart by their API ports\n"
-        )
     if not args.quiet:
+        gcs = (
+            f"GCS port {args.gcs_port}"
+            if networks == 1
+            else f"{networks} networks of {args.network_size} on GCS ports "
+            f"{args.gcs_port}..{args.gcs_port + networks - 1}"
+        )
         sys.stderr.write(
             f"{prog}: {args.drones} x {','.join(sorted(set(autopilots)))} on {args.gcs_host}: "
-            f"GCS port {args.gcs_port}, API ports {args.api_base_port}..{args.api_base_port + args.drones - 1}\n"
+            f"{gcs}, API ports {args.api_base_port}..{args.api_base_port + args.drones - 1}\n"
         )
     try:
         stats = runner.run(args.duration)

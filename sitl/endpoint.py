@@ -71,7 +71,7 @@ class Ports:
     """Where the vehicles send (targets) and bind (local), like PX4 multi-vehicle SITL."""
 
     host: str = "127.0.0.1"
-    gcs_port: int = 14550
+    gcs_port: int = 14550  # network n (see SimConfig.network_size) sends to gcs_port + n
     api_base_port: int = 14540
     gcs_local_base: int = 18570  # 0: ephemeral
     api_local_base: int = 14580  # 0: ephemeral
@@ -94,7 +94,7 @@ class Fleet:
                     "gcs",
                     sysid,
                     (ports.bind_host, ports.gcs_local_base + i if ports.gcs_local_base else 0),
-                    (ports.host, ports.gcs_port),
+                    (ports.host, ports.gcs_port + sim.vehicles[i].network),
                     signing_key=ports.signing_key,
                     link_id=0,
                 )

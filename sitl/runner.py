@@ -145,6 +145,7 @@ def summary(sim: Simulation, fleet: Fleet, stats: RunStats) -> dict[str, Any]:
         "vehicles": [
             {
                 "sysid": v.sysid,
+                "network": v.network,
                 "autopilot": "px4" if v.AUTOPILOT == 12 else "ardupilot",
                 "mode": v.mode_name,
                 "armed": v.armed,

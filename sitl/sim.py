@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sitl import frames, geo, quat
+from sitl import frames, geo, networks, quat
 from sitl.airframe import Airframe, load_airframe
 from sitl.control import CascadeController, ControlGains, Setpoints
 from sitl.physics import initial_state, state_of_charge, step
@@ -43,6 +43,18 @@ class SimConfig:
     gust_std_mps: float = 0.0
     seed: int = 0
     first_sysid: int = 1  # vehicle i has sysid first_sysid + i, like PX4's instance numbering
+    # Vehicles per GCS network (at most 254; None: as many as fit, split evenly): vehicle i is
+    # on network i // network_size, which sends to GCS port + network, with sysid
+    # first_sysid + i % network_size.
+    network_size: int | None = None
+
+    @property
+    def per_network(self) -> int:
+        return self.network_size or networks.balanced_network_size(self.drones)
+
+    @property
+    def networks(self) -> int:
+        return -(-self.drones // self.per_network)
 
     def autopilot_of(self, i: int) -> str:
         return self.autopilots[i % len(self.autopilots)]

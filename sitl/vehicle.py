@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from sitl.networks import network_of, sysid_of
 from sitl.params import ParamDef, ParamTable
 
 if TYPE_CHECKING:
@@ -71,15 +72,6 @@ TM_YAW = 1024
 TM_YAW_RATE = 2048
 
 BRAKE_DECEL_MPS2 = 3.0
-
-
-MAX_UNIQUE_SYSIDS = 254  # MAVLink system ids are 1..255 and 255 is the usual GCS id
-
-
-def sysid_of(i: int, first: int = 1) -> int:
-    """Vehicle i's MAVLink system id: first + i, repeating after 254 vehicles (then a vehicle can
-    only be told apart on its own API port)."""
-    return (first - 1 + i) % MAX_UNIQUE_SYSIDS + 1
 
 
 class Behaviour(enum.Enum):
@@ -158,13 +150,16 @@ class Vehicle:
     def __init__(self, sim: Simulation, i: int) -> None:
         self.sim = sim
         self.i = i
-        self.sysid = sysid_of(i, sim.config.first_sysid)
+        size = sim.config.per_network
+        self.sysid = sysid_of(i, sim.config.first_sysid, size)
+        self.network = network_of(i, size)
         self.setpoints_received = 0
         self.first_setpoint_s: float | None = None
         self.last_setpoint_s: float | None = None
         self.params = ParamTable(self.param_defs(), bytewise=self.PARAM_BYTEWISE)
         self.params.on_change = self.param_changed
-        digest = hashlib.sha256(f"gs-sitl-{self.AUTOPILOT}-{self.sysid}".encode()).digest()
+        name = f"{self.sysid}" if self.network == 0 else f"{self.network}:{self.sysid}"
+        digest = hashlib.sha256(f"gs-sitl-{self.AUTOPILOT}-{name}".encode()).digest()
         self.uid = int.from_bytes(digest[:8], "little")
         self.uid2 = list(digest[8:26])
         self.armed = False

@@ -78,6 +78,9 @@ BAD = [
     (["--signing-key", "clé"], "--signing-key"),
     (["--sysid-start", "0"], "--sysid-start"),
     (["--sysid-start", "255"], "--sysid-start"),
+    (["--network-size", "0"], "--network-size"),
+    (["--network-size", "255"], "--network-size"),
+    (["--gcs-port", "65535", "--drones", "300", "--api-base-port", "20000"], "--gcs-port"),
 ]
 
 

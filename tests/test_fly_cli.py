@@ -20,7 +20,9 @@ from groundstation.hands.sources.leap import LeapSource
         (["--sitl", "2", "--input", "replay:/no/such.jsonl", "--profile", "example"], "/no/such.jsonl"),
         (["--sitl", "2", "--profile", "nobody"], "profile 'nobody'"),
         (["--sitl", "2", "--report", "r.json"], "argument --report: reports come from --headless flights"),
-        (["--sitl", "0"], "argument --sitl: expected 1..254 drones"),
+        (["--sitl", "0"], "argument --sitl: expected 1..1024 drones"),
+        (["--sitl", "1025"], "argument --sitl: expected 1..1024 drones"),
+        (["--sitl", "2", "--network", "udpin:127.0.0.1:14551"], "argument --network: goes with --connect"),
     ],
 )
 def test_flight_screen_options_are_checked_first(argv, expected, capsys, tmp_path, monkeypatch):

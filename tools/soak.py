@@ -68,8 +68,8 @@ async def soak(drones: int = 16, minutes: float = 30.0, speed: float = 4.0, auto
     launch = launch_sitl(drones, autopilot, speed, None)
     result: dict[str, Any] = {"drones": drones, "simulated_min": minutes, "speed": speed}
     try:
-        cfg = FleetConfig(connections=(launch.connection,), swarm_origin=SITL_ORIGIN, tlog=True,
-                          sessions_dir=sessions)  # fmt: skip
+        cfg = FleetConfig(connections=launch.connections, networks=launch.connection_networks,
+                          swarm_origin=SITL_ORIGIN, tlog=True, sessions_dir=sessions)  # fmt: skip
         async with Fleet(cfg) as fleet:
             ids = await fleet.wait_for_vehicles(drones, 60)
             took = await fleet.each(lambda s: fleet.enter_external_control(s, 4.0), ids)

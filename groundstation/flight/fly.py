@@ -33,6 +33,7 @@ from groundstation.cliutil import OneLineParser
 
 HARD_LANDING_MPS = 3.0  # the default airframe's hard_landing_speed
 STEP_ATTEMPTS = 3  # take-off, land and disarm are tried this often per vehicle
+MAX_SITL_DRONES = 1024  # the bundled SITL's limit (past 254 on several MAVLink networks)
 
 
 def flight_clock(args: argparse.Namespace) -> Any:
@@ -51,7 +52,9 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
     from groundstation.flight.operator_flight import check_operator, operator_flight
     from groundstation.flight.pilots import CoursePilot
     from groundstation.flight.sitl_launch import SITL_ORIGIN, launch_sitl
+    from groundstation.link.config import on_networks
     from groundstation.link.fleet import Fleet, FleetConfig
+    from groundstation.link.ids import label, network_of, sysid_of
     from groundstation.swarm.leader import DofCommand
 
     course = load_course(args.course) if args.course else None
@@ -68,14 +71,13 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             args.sitl, args.autopilot, args.sitl_speed, course.path if course is not None else None, api_streams=False
         )  # gs listens on the GCS link only
         summary_path = launch.summary_path
-        connections: tuple[str, ...] = (launch.connection,)
+        connections, networks = launch.connections, launch.connection_networks
         origin = SITL_ORIGIN
     else:
-        connections = tuple(args.connect)
+        connections, networks = on_networks(args.connect, [(url,) for url in args.network or ()])
         origin = None
-    cfg = FleetConfig(
-        connections=connections, swarm_origin=origin, tlog=not args.no_tlog, sessions_dir=args.sessions_dir
-    )
+    cfg = FleetConfig(connections=connections, networks=networks, swarm_origin=origin, tlog=not args.no_tlog,
+                      sessions_dir=args.sessions_dir)  # fmt: skip
     report: dict[str, Any] = {"format": "gs-flight-report", "version": 1}
     try:
         async with Fleet(cfg, clock) as fleet:
@@ -188,7 +190,8 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                 "wall_s": round(time.monotonic() - wall_start, 2),
                 "flight_s": round(flight_s, 2),
                 "vehicles": [
-                    {"sysid": s, "role": "leader" if s == ids[0] else "follower",
+                    {"vehicle": label(s), "network": network_of(s), "sysid": sysid_of(s),
+                     "role": "leader" if s == ids[0] else "follower",
                      "setpoint_rate_hz": round(rates[s] / max(flight_s, 1e-9), 1),
                      "link_lost_events": lost_events[s], "packet_loss": round(snaps[s].packet_loss, 3),
                      "final_mode": snaps[s].mode,
@@ -297,6 +300,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--sitl", type=int, metavar="N", help="start the bundled SITL with N drones")
     src.add_argument("--connect", action="append", metavar="URL", help="fly real endpoints (repeatable)")
+    p.add_argument("--network", action="append", metavar="URL",
+                   help="with --connect: one more MAVLink network, with system ids of its own (repeatable; "
+                   "for more than 254 vehicles)")  # fmt: skip
     p.add_argument("--drones", type=int, default=0, help="with --connect: how many vehicles to wait for")
     p.add_argument("--autopilot", default="px4", help="with --sitl: px4, ardupilot or a comma list")
     p.add_argument("--sitl-speed", type=float, default=1.0,
@@ -328,8 +334,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--no-tlog", action="store_true")
     p.add_argument("--sessions-dir", type=Path)
     args = p.parse_args(argv)
-    if args.sitl is not None and not 1 <= args.sitl <= 254:
-        p.error(f"argument --sitl: expected 1..254 drones, got {args.sitl}")
+    if args.sitl is not None and not 1 <= args.sitl <= MAX_SITL_DRONES:
+        p.error(f"argument --sitl: expected 1..{MAX_SITL_DRONES} drones, got {args.sitl}")
+    if args.network and not args.connect:
+        p.error("argument --network: goes with --connect (the bundled SITL's networks are connected by themselves)")
     if args.connect and args.drones < 1:
         p.error("argument --drones: with --connect, say how many vehicles to fly")
     if not (math.isfinite(args.sitl_speed) and args.sitl_speed > 0):
@@ -403,7 +411,8 @@ def _screen(args: argparse.Namespace, p: OneLineParser) -> int:
     if not (sys.stdin.isatty() and sys.stdout.isatty()):
         p.error("the flight screen needs a terminal (--headless flies the scripted pilot and writes a report)")
     opts = ScreenOptions(drones=args.sitl or 0, autopilot=args.autopilot, sitl_speed=args.sitl_speed,
-                         connect=tuple(args.connect or ()), expect=args.drones, course=course, mapper=mapper,
+                         connect=tuple(args.connect or ()), networks=tuple(args.network or ()), expect=args.drones,
+                         course=course, mapper=mapper,
                          input=spec, seconds=args.seconds, tlog=not args.no_tlog, sessions_dir=args.sessions_dir,
                          greeting=[f"input: {spec}; press t to arm and take off"], profile_name=args.profile,
                          profiles_dir=Path(args.profiles_dir) if args.profiles_dir else None)  # fmt: skip

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from groundstation.link.frames import Geodetic
+from sitl.networks import balanced_network_size
 
 SITL_ORIGIN = Geodetic(47.397742, 8.545594, 488.0)  # the simulator's default origin
 # The CPUs this process may use before it pins itself to one (see separate_cpus): read once, so a
@@ -76,10 +77,21 @@ class SitlLaunch:
     api_base_port: int
     summary_path: Path
     pinned: bool = field(default=False, kw_only=True)  # this process was pinned to its own CPU for this simulator
+    networks: int = field(default=1, kw_only=True)  # MAVLink networks, on GCS ports gcs_port, gcs_port + 1, ...
 
     @property
     def connection(self) -> str:
+        """Network 0's GCS connection (every vehicle's, up to 254)."""
         return f"udpin:127.0.0.1:{self.gcs_port}"
+
+    @property
+    def connections(self) -> tuple[str, ...]:
+        return tuple(f"udpin:127.0.0.1:{self.gcs_port + n}" for n in range(self.networks))
+
+    @property
+    def connection_networks(self) -> tuple[int, ...]:
+        """Each of :attr:`connections`' network (a FleetConfig's ``networks``)."""
+        return tuple(range(self.networks))
 
     def stop(self) -> None:
         self.proc.terminate()
@@ -95,27 +107,32 @@ class SitlLaunch:
 
 def launch_sitl(drones: int, autopilot: str = "px4", speed: float = 1.0, world: Path | None = None,
                 extra: list[str] | None = None, summary: Path | None = None,
-                pin: bool = True, api_streams: bool = True) -> SitlLaunch:  # fmt: skip
+                pin: bool = True, api_streams: bool = True, network_size: int | None = None) -> SitlLaunch:  # fmt: skip
     """Start ``python -m sitl`` on a free block of loopback ports. ``summary`` (default: a new
     temporary file) receives its ground-truth summary; with ``pin`` the simulator and this
     process get separate CPUs (see :func:`separate_cpus`). Without ``api_streams`` the
     vehicles' API links stay quiet until asked: nobody listens on them when gs alone flies, and
     their default streams (about 157 messages/s per vehicle) were two thirds of what the
-    simulator encoded and sent."""
+    simulator encoded and sent. ``network_size`` (default: up to 254 vehicles a network, split
+    evenly past that) groups the vehicles into MAVLink networks, each on a GCS port of its own
+    (:attr:`SitlLaunch.connections`)."""
     # One free block for everything: the API ports (base..), the GCS port, and the vehicles' own
     # GCS and API sockets. Left to the kernel's ephemeral ports, a vehicle's socket could land on
     # an API port nobody has bound (with hundreds of vehicles, a few did in most runs): another
     # vehicle's API link then talked to it, and it answered that link as a peer.
-    base = free_udp_block(3 * drones + 1)
+    network_size = network_size or balanced_network_size(drones)
+    networks = -(-drones // network_size)
+    base = free_udp_block(3 * drones + networks)
     gcs_port = base + drones
+    local_base = gcs_port + networks
     summary = summary or Path(tempfile.mkdtemp(prefix="gs-sitl-")) / "sitl-summary.json"
     cmd = [sys.executable, "-m", "sitl", "--drones", str(drones), "--autopilot", autopilot, "--speed", str(speed),
            "--gcs-port", str(gcs_port), "--api-base-port", str(base),
-           "--gcs-local-base", str(gcs_port + 1), "--api-local-base", str(gcs_port + 1 + drones), "--quiet",
-           "--summary", str(summary), "--force",
+           "--gcs-local-base", str(local_base), "--api-local-base", str(local_base + drones), "--quiet",
+           "--network-size", str(network_size), "--summary", str(summary), "--force",
            *([] if api_streams else ["--no-api-streams"]), *(extra or [])]  # fmt: skip
     if world is not None:
         cmd += ["--world", str(world)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     pinned = separate_cpus(proc.pid) if pin else False
-    return SitlLaunch(proc, gcs_port, base, summary, pinned=pinned)
+    return SitlLaunch(proc, gcs_port, base, summary, pinned=pinned, networks=networks)

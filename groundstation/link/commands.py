@@ -13,6 +13,8 @@ import asyncio
 import math
 from dataclasses import dataclass
 
+from groundstation.link.ids import label
+
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_IN_PROGRESS = 5
 RESULT_NAMES = {
@@ -26,7 +28,7 @@ class LinkCommandError(Exception):
     """A request to a vehicle did not succeed."""
 
     def __init__(self, sysid: int, what: str, detail: str) -> None:
-        super().__init__(f"vehicle {sysid}: {what}: {detail}")
+        super().__init__(f"vehicle {label(sysid)}: {what}: {detail}")
         self.sysid = sysid
         self.what = what
 

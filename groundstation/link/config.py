@@ -3,16 +3,23 @@
 A fleet file::
 
     connections: [udpin:0.0.0.0:14550, tcp:192.168.1.20:5760]   # pymavlink connection strings
+    networks: [[udpin:0.0.0.0:14551]]                           # further MAVLink networks (optional)
     gcs: {sysid: 255, compid: 190}                              # this station's identity
     swarm_origin: [47.397742, 8.545594, 488.0]                  # deg, deg, m AMSL (default: first home)
     stream_rate_hz: 50                                          # Hz
     lost_after_s: 2.5                                           # s without a heartbeat
+
+``connections`` are network 0: links to the same vehicles, a system id naming one vehicle on
+all of them. Each list in ``networks`` is one more MAVLink network (network 1, 2, ...) with
+system ids of its own: past 254 vehicles a swarm needs more than one. A vehicle with system
+id s on network n is vehicle ``n:s`` (see ``groundstation.link.ids``).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +27,7 @@ import yaml
 
 from groundstation.link.fleet import FleetConfig
 from groundstation.link.frames import Geodetic
+from groundstation.link.ids import MAX_NETWORKS
 from groundstation.link.mav import signing_key
 
 
@@ -33,6 +41,13 @@ def add_link_arguments(p: argparse.ArgumentParser) -> None:
         action="append",
         metavar="URL",
         help="pymavlink connection string (repeatable; default udpin:0.0.0.0:14550)",
+    )
+    p.add_argument(
+        "--network",
+        action="append",
+        metavar="URL",
+        help="a connection to one more MAVLink network, with system ids of its own (repeatable: "
+        "network 1, 2, ...; for more than 254 vehicles)",
     )
     p.add_argument("--fleet", type=Path, help="fleet YAML with connections, identity, origin")
     p.add_argument("--gcs-sysid", type=int, default=None, help="this station's system id (default 255)")
@@ -59,7 +74,7 @@ def _load_fleet_file(path: Path) -> dict[str, Any]:
         raise ConfigError(f"{path}: not valid YAML ({str(exc).splitlines()[0]})") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping with 'connections'")
-    allowed = {"connections", "gcs", "swarm_origin", "stream_rate_hz", "lost_after_s"}
+    allowed = {"connections", "networks", "gcs", "swarm_origin", "stream_rate_hz", "lost_after_s"}
     unknown = set(data) - allowed
     if unknown:
         raise ConfigError(f"{path}: unknown key '{sorted(unknown)[0]}'")
@@ -69,6 +84,15 @@ def _load_fleet_file(path: Path) -> dict[str, Any]:
         if not isinstance(conns, list) or not conns or not all(isinstance(c, str) and c for c in conns):
             raise ConfigError(f"{path}: 'connections' must be a non-empty list of connection strings")
         out["connections"] = tuple(conns)
+    nets = data.get("networks")
+    if nets is not None:
+        if not isinstance(nets, list) or not all(
+            isinstance(n, list) and n and all(isinstance(c, str) and c for c in n) for n in nets
+        ):
+            raise ConfigError(f"{path}: 'networks' must be a list of non-empty lists of connection strings")
+        if len(nets) >= MAX_NETWORKS:
+            raise ConfigError(f"{path}: 'networks': at most {MAX_NETWORKS - 1} further networks, got {len(nets)}")
+        out["networks"] = [tuple(n) for n in nets]
     gcs = data.get("gcs")
     if gcs is not None:
         if not isinstance(gcs, dict) or set(gcs) - {"sysid", "compid"}:
@@ -93,10 +117,26 @@ def _load_fleet_file(path: Path) -> dict[str, Any]:
     return out
 
 
+def on_networks(first: Sequence[str], extra: Sequence[Sequence[str]]) -> tuple[tuple[str, ...], tuple[int, ...]]:
+    """FleetConfig ``connections`` and ``networks`` for network 0's connections ``first`` and
+    one list of connections for each further network."""
+    connections = (*first, *(url for net in extra for url in net))
+    return connections, (0,) * len(first) + tuple(k for k, net in enumerate(extra, 1) for _ in net)
+
+
 def fleet_config(args: argparse.Namespace) -> FleetConfig:
     values: dict[str, Any] = _load_fleet_file(args.fleet) if args.fleet else {}
     if args.connect:
         values["connections"] = tuple(args.connect)
+    if getattr(args, "network", None):
+        if len(args.network) >= MAX_NETWORKS:
+            raise ConfigError(f"--network: at most {MAX_NETWORKS - 1} further networks, got {len(args.network)}")
+        values["networks"] = [(url,) for url in args.network]
+    extra = values.pop("networks", [])
+    if extra:
+        values["connections"], values["networks"] = on_networks(
+            values.get("connections", FleetConfig.connections), extra
+        )
     for name, key in (("gcs_sysid", "sysid"), ("gcs_compid", "compid")):
         value = getattr(args, name)
         if value is not None:

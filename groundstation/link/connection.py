@@ -59,6 +59,7 @@ class Connection:
         self._signing = new_signing(signing_key)
         self._datagrams = self.transport.datagrams
         self.on_message: Callable[[Connection, Address, Message], None] | None = None
+        self.network = 0  # the MAVLink network this connection is on (see ids)
 
     def fileno(self) -> int:
         return self.transport.fileno()

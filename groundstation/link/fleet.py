@@ -1,8 +1,9 @@
 """The fleet: connections, vehicle registry, telemetry, commands, parameters and streaming on
 one asyncio loop.
 
-Vehicles are keyed by system id from autopilot heartbeats (component 1, not a GCS); each is
-bound to the connection and address it was first heard on, and the same system id heard from
+Vehicles are keyed by vehicle id (see ``ids``: the system id from autopilot heartbeats,
+component 1, not a GCS, plus 256 per network past the first); each is bound to the connection
+and address it was first heard on, and the same system id heard on the same network from
 another address raises an alert instead of being merged. Every operation on several vehicles
 returns one outcome per vehicle.
 """
@@ -35,6 +36,7 @@ from groundstation.link.commands import (
 )
 from groundstation.link.connection import Connection
 from groundstation.link.frames import Geodetic, LocalFrame
+from groundstation.link.ids import MAX_NETWORKS, label, sysid_of, vehicle_id
 from groundstation.link.mav import Message, mavlink, pack_set_position_target_local_ned
 from groundstation.link.streamer import Setpoint, StreamSlot
 from groundstation.link.telemetry import VehicleSnapshot, VehicleState
@@ -78,6 +80,19 @@ class FleetConfig:
     tlog: bool = True
     sessions_dir: Path | None = None
     policy: RetryPolicy = field(default_factory=RetryPolicy)
+    # The MAVLink network of each connection (empty: all on network 0). Connections of one
+    # network reach the same vehicles (one system id is one vehicle); each further network has
+    # system ids of its own, its vehicles keyed 256 * network + sysid.
+    networks: tuple[int, ...] = ()
+
+    def network_of(self, i: int) -> int:
+        return self.networks[i] if self.networks else 0
+
+    def __post_init__(self) -> None:
+        if self.networks and len(self.networks) != len(self.connections):
+            raise ValueError(f"networks: {len(self.networks)} given for {len(self.connections)} connections")
+        if any(not 0 <= n < MAX_NETWORKS for n in self.networks):
+            raise ValueError(f"networks: expected numbers in 0..{MAX_NETWORKS - 1}, got {self.networks}")
 
 
 @dataclass(frozen=True)
@@ -132,7 +147,8 @@ class Fleet:
         self.alerts: list[Alert] = []
         self.stats = FleetStats()
         self.swarm_origin: Geodetic | None = self.config.swarm_origin
-        self.tlog: TlogWriter | None = None
+        self.tlog: TlogWriter | None = None  # network 0's session log
+        self.tlogs: dict[int, TlogWriter] = {}  # one log per network: each replays on its own
         self._pending: dict[tuple[int, int], PendingAck] = {}
         self._intent: dict[int, int] = {}  # stops sent per vehicle (see intent())
         # Vehicles this station flies: leaving the ``async with`` by an exception lands them.
@@ -155,9 +171,13 @@ class Fleet:
         self._loop = asyncio.get_running_loop()
         if self.config.tlog:
             self.tlog = TlogWriter.new_session(self.config.sessions_dir)
+            self.tlogs[0] = self.tlog
         try:
-            for url in self.config.connections:
-                conn = Connection(url, self.config.sysid, self.config.compid, self.config.signing_key, self.tlog)
+            for i, url in enumerate(self.config.connections):
+                network = self.config.network_of(i)
+                conn = Connection(url, self.config.sysid, self.config.compid, self.config.signing_key,
+                                  self._network_tlog(network))  # fmt: skip
+                conn.network = network
                 conn.on_message = self._on_message
                 self.connections.append(conn)
                 self._readers[id(conn)] = conn.fileno()
@@ -187,8 +207,17 @@ class Fleet:
                 self._loop.remove_reader(fd)
             conn.close()
         self.connections = []
-        if self.tlog is not None:
-            self.tlog.close()
+        for tlog in self.tlogs.values():
+            tlog.close()
+
+    def _network_tlog(self, network: int) -> TlogWriter | None:
+        """Network n > 0 logs beside network 0's session log, as ``<session>-net<n>.tlog``."""
+        if self.tlog is None:
+            return None
+        if network not in self.tlogs:
+            path = self.tlog.path
+            self.tlogs[network] = TlogWriter(path.with_name(f"{path.stem}-net{network}{path.suffix}"))
+        return self.tlogs[network]
 
     async def __aenter__(self) -> Fleet:
         await self.start()
@@ -262,10 +291,10 @@ class Fleet:
 
     def _alert(self, sysid: int, text: str) -> None:
         self.alerts.append(Alert(self.now(), sysid, text))
-        log.warning("vehicle %d: %s", sysid, text)
+        log.warning("vehicle %s: %s", label(sysid), text)
 
     def _on_message(self, conn: Connection, addr: Address, msg: Message) -> None:
-        sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+        sysid, compid = vehicle_id(conn.network, msg.get_srcSystem()), msg.get_srcComponent()
         mtype = msg.get_type()
         if self._follow is not None and mtype == "LOCAL_POSITION_NED":
             self._follow(msg.time_boot_ms / 1000.0)
@@ -358,17 +387,17 @@ class Fleet:
                                             return_exceptions=True)  # fmt: skip
             for outcome in outcomes:
                 if isinstance(outcome, Exception) and not isinstance(outcome, LinkCommandError):
-                    log.warning("vehicle %d setup: %s", sysid, outcome)
+                    log.warning("vehicle %s setup: %s", label(sysid), outcome)
             requests = [r for r, o in zip(requests, outcomes, strict=True) if isinstance(o, CommandTimeout)]
             if not requests or sysid not in self.vehicles:
                 return
-        log.warning("vehicle %d setup: no answer to %d requests", sysid, len(requests))
+        log.warning("vehicle %s setup: no answer to %d requests", label(sysid), len(requests))
 
     # ---- periodic tasks -----------------------------------------------------------------
     def _flush_tlog(self) -> None:
         """A killed station loses at most this period of its log (not a 64 KiB buffer's worth)."""
-        if self.tlog is not None:
-            self.tlog.flush()
+        for tlog in self.tlogs.values():
+            tlog.flush()
 
     def _send_heartbeats(self) -> None:
         for conn in self.connections:
@@ -416,8 +445,8 @@ class Fleet:
                 continue
             mask, pos, vel, yaw = out
             conn = entry.conn
-            packet = pack_set_position_target_local_ned(conn.mav, t_ms, sysid, 1, mavlink.MAV_FRAME_LOCAL_NED, mask,
-                                                        pos, vel, yaw)  # fmt: skip
+            packet = pack_set_position_target_local_ned(conn.mav, t_ms, sysid_of(sysid), 1, mavlink.MAV_FRAME_LOCAL_NED,
+                                                        mask, pos, vel, yaw)  # fmt: skip
             conn.send_packed(packet, entry.addr)
             entry.last_sent_s = now
             if force:
@@ -559,11 +588,11 @@ class Fleet:
                 self._check_intent(sysid, since, f"command {command}")
                 conn = entry.conn
                 if frame is None:
-                    msg = conn.mav.command_long_encode(sysid, 1, command, attempt, *p)
+                    msg = conn.mav.command_long_encode(sysid_of(sysid), 1, command, attempt, *p)
                 else:
                     x = 2**31 - 1 if math.isnan(p[4]) else round(p[4] * 1e7)
                     y = 2**31 - 1 if math.isnan(p[5]) else round(p[5] * 1e7)
-                    msg = conn.mav.command_int_encode(sysid, 1, frame, command, 0, 0, *p[:4], x, y, p[6])
+                    msg = conn.mav.command_int_encode(sysid_of(sysid), 1, frame, command, 0, 0, *p[:4], x, y, p[6])
                 conn.send(msg, entry.addr)
                 timeout = policy.timeout_s
                 while True:
@@ -695,7 +724,7 @@ class Fleet:
             await self.wait_until(
                 lambda: (entry.state.global_pos or (0, 0, 0, 0))[3] > altitude_m - 0.3 or self.intent(sysid) != since,
                 climb_timeout_s,
-                f"vehicle {sysid} at {altitude_m} m",
+                f"vehicle {label(sysid)} at {altitude_m} m",
             )
             self._check_intent(sysid, since, "external control")
         entry.stream.setpoint = None  # stream a hold where it is until the caller sets a target
@@ -729,7 +758,7 @@ class Fleet:
     async def get_param(self, sysid: int, name: str) -> tuple[float, int]:
         """(value, MAV_PARAM_TYPE), decoded with the flavour's encoding."""
         msg = await self._param_request(
-            sysid, name, lambda c: c.mav.param_request_read_encode(sysid, 1, name.encode(), -1)
+            sysid, name, lambda c: c.mav.param_request_read_encode(sysid_of(sysid), 1, name.encode(), -1)
         )
         flavour = self._entry(sysid).state.flavour
         return flavours.decode_param(flavour, msg.param_type, msg.param_value), msg.param_type
@@ -740,7 +769,7 @@ class Fleet:
         flavour = self._entry(sysid).state.flavour
         wire = flavours.encode_param(flavour, ptype, value)
         msg = await self._param_request(
-            sysid, name, lambda c: c.mav.param_set_encode(sysid, 1, name.encode(), wire, ptype)
+            sysid, name, lambda c: c.mav.param_set_encode(sysid_of(sysid), 1, name.encode(), wire, ptype)
         )
         got = flavours.decode_param(flavour, msg.param_type, msg.param_value)
         if not math.isclose(got, value, rel_tol=1e-6, abs_tol=1e-6):
@@ -758,7 +787,7 @@ class Fleet:
         for sysid, result in zip(ids, results, strict=True):
             if isinstance(result, BaseException):
                 if not isinstance(result, LinkCommandError | TimeoutError):
-                    log.exception("vehicle %d: operation failed", sysid, exc_info=result)
+                    log.exception("vehicle %s: operation failed", label(sysid), exc_info=result)
                 out[sysid] = Outcome(False, str(result))
             else:
                 out[sysid] = Outcome(True)

@@ -21,6 +21,7 @@ from textual.css.query import NoMatches
 from textual.screen import ModalScreen
 from textual.widgets import Footer, Label
 
+from groundstation.link.ids import label
 from groundstation.tui.view import FlightView
 
 if TYPE_CHECKING:
@@ -151,7 +152,7 @@ class FlightApp(App[None]):
         if view.vehicles:
             v = view.vehicles[self.selected % len(view.vehicles)]
             detail.update(
-                f"vehicle {v.sysid} ({v.role}): {v.mode}, {'armed' if v.armed else 'disarmed'}, "
+                f"vehicle {label(v.sysid)} ({v.role}): {v.mode}, {'armed' if v.armed else 'disarmed'}, "
                 f"position {v.pos_enu_m[0]:.1f} {v.pos_enu_m[1]:.1f} {v.pos_enu_m[2]:.1f} m ENU, "
                 f"{v.speed_mps:.1f} m/s, heartbeat {v.heartbeat_age_s:.1f} s ago"
             )

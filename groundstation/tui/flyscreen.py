@@ -43,6 +43,7 @@ class ScreenOptions:
     autopilot: str = "px4"
     sitl_speed: float = 1.0
     connect: tuple[str, ...] = ()
+    networks: tuple[str, ...] = ()  # with connect: one connection per further MAVLink network
     expect: int = 0  # with connect: vehicles to wait for
     course: Course | None = None
     mapper: ProfileMapper | None = None
@@ -152,6 +153,7 @@ def prepare(opts: ScreenOptions, make: Callable[..., FlightSession] | None = Non
     of :class:`FlightSession`) start on their own thread when a screen calls ``setup``."""
     from groundstation.flight.fly import course_limits
     from groundstation.flight.sitl_launch import SITL_ORIGIN, launch_sitl
+    from groundstation.link.config import on_networks
     from groundstation.link.fleet import Fleet, FleetConfig
     from groundstation.tui.session import FlightSession
     from groundstation.tui.threaded import SessionThread, ThreadedSession
@@ -161,11 +163,12 @@ def prepare(opts: ScreenOptions, make: Callable[..., FlightSession] | None = Non
     if opts.drones:
         launch = launch_sitl(opts.drones, opts.autopilot, opts.sitl_speed,
                              opts.course.path if opts.course is not None else None)  # fmt: skip
-        cfg = FleetConfig(connections=(launch.connection,), swarm_origin=SITL_ORIGIN, tlog=opts.tlog,
-                          sessions_dir=opts.sessions_dir)  # fmt: skip
+        cfg = FleetConfig(connections=launch.connections, networks=launch.connection_networks,
+                          swarm_origin=SITL_ORIGIN, tlog=opts.tlog, sessions_dir=opts.sessions_dir)  # fmt: skip
         expect = opts.drones
     else:
-        cfg = FleetConfig(connections=opts.connect, tlog=opts.tlog, sessions_dir=opts.sessions_dir)
+        connections, networks = on_networks(opts.connect, [(url,) for url in opts.networks])
+        cfg = FleetConfig(connections=connections, networks=networks, tlog=opts.tlog, sessions_dir=opts.sessions_dir)
         expect = opts.expect
     fleet = Fleet(cfg)
     holder: dict[str, FlightSession] = {}

@@ -23,6 +23,7 @@ from groundstation.flight.loop import SwarmLoop
 from groundstation.hands.clutch import Clutch
 from groundstation.hands.sources.base import HandSource
 from groundstation.link.fleet import Fleet
+from groundstation.link.ids import label
 from groundstation.swarm.leader import DofCommand, LeaderCommander, LeaderConfig
 from groundstation.tui.keyboard import KEYS, KeyboardPilot
 from groundstation.tui.view import FlightView, VehicleRow, course_shapes
@@ -172,7 +173,7 @@ class FlightSession:
         out = await self.fleet.each(lambda s: self.fleet.enter_external_control(s, self.takeoff_alt_m), self.sysids)
         for sysid, o in out.items():
             if not o.ok:
-                self.alert(f"vehicle {sysid}: take-off failed: {o.error}")
+                self.alert(f"vehicle {label(sysid)}: take-off failed: {o.error}")
         if any(self.fleet.intent(s) != since[s] for s in self.sysids):
             self.alert("take-off dropped: a stop came meanwhile; the control loop stays off")
             return
@@ -198,7 +199,7 @@ class FlightSession:
         out = await self.fleet.each(fn, self.sysids)
         for sysid, o in out.items():
             if not o.ok:
-                self.alert(f"vehicle {sysid}: {what} failed: {o.error}")
+                self.alert(f"vehicle {label(sysid)}: {what} failed: {o.error}")
 
     async def kill_request(self) -> bool:
         """First press arms (a warning shows), a second within 1 s force-disarms every vehicle."""
@@ -209,7 +210,7 @@ class FlightSession:
             return False
         failed = {s: o.error for s, o in result.items() if not o.ok}
         for sysid, error in failed.items():
-            self.alert(f"vehicle {sysid}: KILL NOT CONFIRMED: {error}")
+            self.alert(f"vehicle {label(sysid)}: KILL NOT CONFIRMED: {error}")
         done = [s for s in result if s not in failed]
         self.alert(f"KILL: vehicles {', '.join(map(str, done))} force-disarmed" if done else "KILL: none confirmed")
         await self._stop_loop()  # nothing left to fly (the kill stopped every stream)
@@ -263,10 +264,10 @@ class FlightSession:
                                    s.packet_loss, float(rates.get(sysid, 0.0)), pos, vel, s.lost))  # fmt: skip
             if s.last_text and self._texts.get(sysid) != s.last_text:
                 self._texts[sysid] = s.last_text
-                self.alert(f"vehicle {sysid}: {s.last_text}")
+                self.alert(f"vehicle {label(sysid)}: {s.last_text}")
             if self._lost.get(sysid, False) != s.lost:
                 self._lost[sysid] = s.lost
-                self.alert(f"vehicle {sysid}: link {'LOST' if s.lost else 'back'}")
+                self.alert(f"vehicle {label(sysid)}: link {'LOST' if s.lost else 'back'}")
         holding = self.flying and self.loop.last_report is not None and bool(self.loop.last_report.held)
         released = self.source == "hands" and self.hands is not None and not self.hands.clutch.engaged
         if holding and not self._was_holding and not self.held and not released:

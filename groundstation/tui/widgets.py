@@ -9,6 +9,7 @@ from rich.text import Text
 from textual.widget import Widget
 from textual.widgets import DataTable, RichLog
 
+from groundstation.link.ids import label
 from groundstation.tui.canvas import Bounds, Scene, render
 from groundstation.tui.view import FlightView
 
@@ -85,7 +86,7 @@ class VehicleTable(DataTable[str]):
     def show(self, view: FlightView) -> None:
         rows: list[tuple[str, ...]] = []
         for v in view.vehicles:
-            rows.append((str(v.sysid), ("LEAD" if v.role == "leader" else "foll") + (" LOST" if v.lost else ""),
+            rows.append((label(v.sysid), ("LEAD" if v.role == "leader" else "foll") + (" LOST" if v.lost else ""),
                          v.mode, "yes" if v.armed else "no", f"{v.altitude_m:5.1f}", f"{v.speed_mps:4.1f}",
                          "-" if v.battery_pct is None else f"{v.battery_pct:3.0f}", f"{v.heartbeat_age_s:3.1f}",
                          f"{v.packet_loss:4.0%}", f"{v.setpoint_hz:4.0f}"))  # fmt: skip

@@ -84,11 +84,15 @@ async def test_a_command_for_sysid_3_changes_no_other_vehicle():
                     assert abs(s.relative_alt_m) < 0.05
 
 
-async def test_vehicles_with_different_homes_line_up_in_the_shared_frame(tmp_path: Path):
+async def test_vehicles_with_different_homes_on_two_networks_line_up_in_the_shared_frame(tmp_path: Path):
+    """Two MAVLink networks of three (system ids 1-3 on each, on GCS ports of their own): six
+    vehicles, each flown to its own place, which a setpoint sent on the wrong network or to the
+    wrong system id would miss."""
     summary = tmp_path / "summary.json"
-    with run_sitl(6, "px4,ardupilot", speed=2.0, extra=["--spacing", "4"], summary=summary) as sitl:
-        async with Fleet(_config(f"udpin:127.0.0.1:{sitl.gcs_port}", swarm_origin=SITL_ORIGIN)) as fleet:
+    with run_sitl(6, "px4,ardupilot", speed=2.0, extra=["--spacing", "4"], summary=summary, network_size=3) as sitl:
+        async with Fleet(_config(*sitl.connections, networks=(0, 1), swarm_origin=SITL_ORIGIN)) as fleet:
             ids = await fleet.wait_for_vehicles(6, 10)
+            assert ids == [1, 2, 3, 257, 258, 259]
             homes = {s.home for s in fleet.snapshots()}
             assert len(homes) == 6  # six different homes, six different LOCAL_NED origins
             results = await fleet.each(lambda s: fleet.enter_external_control(s, 4.0))
@@ -104,8 +108,9 @@ async def test_vehicles_with_different_homes_line_up_in_the_shared_frame(tmp_pat
             sitl.proc.terminate()
             sitl.proc.wait(10)
     truth = json.loads(summary.read_text())["vehicles"]
+    assert [(v["network"], v["sysid"]) for v in truth] == [(0, 1), (0, 2), (0, 3), (1, 1), (1, 2), (1, 3)]
     for v in truth:  # the simulator's own ground truth, ENU about the same origin
-        assert math.dist(v["pos_enu_m"], targets[v["sysid"]]) < 0.3, v
+        assert math.dist(v["pos_enu_m"], targets[256 * v["network"] + v["sysid"]]) < 0.3, v
 
 
 async def test_a_cut_vehicle_is_marked_lost_within_3s_and_the_others_are_not():
