@@ -34,9 +34,9 @@ MODULES: dict[str, ModuleType] = {
 # ten minutes on the project's 2-core reference machine (see docs/performance.md).
 SETTINGS: dict[str, tuple[tuple[int, ...], float, int]] = {
     "sitl": ((1, 4, 16, 64, 256), 2.0, 3),
-    "link": ((4, 64, 254), 2.0, 3),
+    "link": ((4, 64, 256), 2.0, 3),
     "control": ((4, 64, 256, 1024), 2.0, 3),
-    "latency": ((4, 254), 3.0, 3),
+    "latency": ((4, 256), 3.0, 3),
     "calibration": ((30, 60, 120), 0.0, 3),
     "filter": ((60, 90, 120), 0.0, 3),
     "memory": ((256,), 3.0, 1),

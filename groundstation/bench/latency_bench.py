@@ -24,9 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from groundstation.bench.link_bench import vehicle_layout
 from groundstation.bench.stats import Figure, table
 
-DEFAULT_SIZES = (4, 254)  # one connection: MAVLink system ids 1..254
+DEFAULT_SIZES = (4, 256)  # past 254 on two MAVLink networks (one connection each)
 RATE_HZ = 50.0
 SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
 _TIMESPEC = struct.Struct("@qq")
@@ -88,14 +89,16 @@ async def _run_size(n: int, seconds: float, tlog_dir: Path) -> dict[str, float]:
     from groundstation.swarm.leader import DofCommand
 
     origin = Geodetic(47.397742, 8.545594, 488.0)
-    cfg = FleetConfig(connections=("udpin:127.0.0.1:0",), tlog=True, sessions_dir=tlog_dir, rates_hz={},
-                      swarm_origin=origin)  # fmt: skip
+    layout = vehicle_layout(n)
+    networks = layout[-1][0] + 1
+    cfg = FleetConfig(connections=("udpin:127.0.0.1:0",) * networks, networks=tuple(range(networks)), tlog=True,
+                      sessions_dir=tlog_dir, rates_hz={}, swarm_origin=origin)  # fmt: skip
     socks = [_stamped_socket() for _ in range(n)]
-    mavs = [MAVLink(None, srcSystem=i + 1, srcComponent=1) for i in range(n)]
+    mavs = [MAVLink(None, srcSystem=sysid, srcComponent=1) for _, sysid in layout]
     side = math.ceil(math.sqrt(n))
     try:
         async with Fleet(cfg) as fleet:
-            conn = fleet.connections[0]
+            conns = [fleet.connections[network] for network, _ in layout]
 
             def packed(k: int, msg: Any) -> bytes:
                 buf = bytes(msg.pack(mavs[k]))
@@ -106,12 +109,12 @@ async def _run_size(n: int, seconds: float, tlog_dir: Path) -> dict[str, float]:
                 for k, (mav, s) in enumerate(zip(mavs, socks, strict=True)):
                     hb = mav.heartbeat_encode(2, 12, 129 | 128, 6 << 16, 4, 3)  # PX4 OFFBOARD, armed
                     pos = mav.local_position_ned_encode(step * 20, (k // side) * 3.0, (k % side) * 3.0, -5.0, 0, 0, 0)
-                    conn.feed(packed(k, hb) + packed(k, pos), s.getsockname())
+                    conns[k].feed(packed(k, hb) + packed(k, pos), s.getsockname())
 
             for k, mav in enumerate(mavs):
                 addr = socks[k].getsockname()
-                conn.feed(packed(k, mav.heartbeat_encode(2, 12, 129 | 128, 6 << 16, 4, 3)), addr)
-                conn.feed(packed(k, mav.gps_global_origin_encode(473977420, 85455940, 488000, 0)), addr)
+                conns[k].feed(packed(k, mav.heartbeat_encode(2, 12, 129 | 128, 6 << 16, 4, 3)), addr)
+                conns[k].feed(packed(k, mav.gps_global_origin_encode(473977420, 85455940, 488000, 0)), addr)
             telemetry(0)
             ids = fleet.sysids()
             assert len(ids) == n and all(fleet.vehicles[v].state.frame is not None for v in ids)

@@ -18,8 +18,15 @@ from pathlib import Path
 from typing import Any
 
 from groundstation.bench.stats import Figure, table
+from sitl.networks import balanced_network_size, network_of, sysid_of
 
-DEFAULT_SIZES = (4, 64, 254)  # one connection: MAVLink system ids 1..254
+DEFAULT_SIZES = (4, 64, 256)  # past 254 on two MAVLink networks (one connection each)
+
+
+def vehicle_layout(n: int) -> list[tuple[int, int]]:
+    """(network, system id) of each of ``n`` benchmark vehicles, laid out as the SITL lays them."""
+    size = balanced_network_size(n)
+    return [(network_of(i, size), sysid_of(i, 1, size)) for i in range(n)]
 
 
 def _telemetry_frames(mav: Any, sysid: int, k: int) -> list[bytes]:
@@ -44,18 +51,22 @@ async def _run_size(n: int, seconds: float, tlog_dir: Path) -> dict[str, float]:
     from groundstation.link.mav import MAVLink
     from groundstation.link.streamer import Setpoint
 
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
-    cfg = FleetConfig(connections=(f"udpin:127.0.0.1:{port}",), tlog=True, sessions_dir=tlog_dir, rates_hz={})
+    layout = vehicle_layout(n)
+    networks = layout[-1][0] + 1
+    ports = []
+    for _ in range(networks):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            probe.bind(("127.0.0.1", 0))
+            ports.append(("127.0.0.1", int(probe.getsockname()[1])))
+    cfg = FleetConfig(connections=tuple(f"udpin:{h}:{p}" for h, p in ports), networks=tuple(range(networks)),
+                      tlog=True, sessions_dir=tlog_dir, rates_hz={})  # fmt: skip
     senders = []
-    for i in range(n):
+    for network, sysid in layout:
         s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 16)
         s.bind(("127.0.0.1", 0))
         s.setblocking(False)
-        senders.append((s, MAVLink(None, srcSystem=i + 1, srcComponent=1)))
-    dest = ("127.0.0.1", port)
+        senders.append((s, MAVLink(None, srcSystem=sysid, srcComponent=1), network))
     async with Fleet(cfg) as fleet:
         loop = asyncio.get_running_loop()
         t0 = loop.time()
@@ -63,9 +74,9 @@ async def _run_size(n: int, seconds: float, tlog_dir: Path) -> dict[str, float]:
         sent_bytes: list[bytes] = []
         warm = True
         while loop.time() - t0 < seconds + 2.0:
-            for s, mav in senders:
+            for s, mav, network in senders:
                 frames = _telemetry_frames(mav, mav.srcSystem, k)
-                s.sendto(b"".join(frames), dest)
+                s.sendto(b"".join(frames), ports[network])
                 if not warm and len(sent_bytes) < 20000:
                     sent_bytes.extend(frames)
                 with_drain(s)
@@ -84,7 +95,7 @@ async def _run_size(n: int, seconds: float, tlog_dir: Path) -> dict[str, float]:
         tx_msgs = fleet.stats.tx_setpoints - tx0[0]
         tx_cpu = fleet.stats.tx_cpu_s - tx0[1]
         discovered = len(fleet.vehicles)
-    for s, _ in senders:
+    for s, _, _ in senders:
         s.close()
     # Floors, same run: raw pymavlink parse of the same bytes, raw encode of the same setpoint.
     parser = MAVLink(None)
@@ -135,7 +146,8 @@ def run(sizes: tuple[int, ...], seconds: float, repeat: int) -> tuple[str, dict[
             f"{fig['setpoints_per_s'].median:,.0f}", fig["tx_us_per_setpoint"].text(".1f"),
             fig["raw_encode_us"].text(".1f"),
         ])  # fmt: skip
-        data.append({"n": size, **{k: v.as_dict() for k, v in fig.items()}})
+        data.append({"n": size, "discovered": min(int(r["discovered"]) for r in runs),
+                     **{k: v.as_dict() for k, v in fig.items()}})  # fmt: skip
     text = "Fleet link CPU cost, loopback UDP, telemetry mix 66 msg/s/vehicle, setpoints 50 Hz/vehicle, tlog on\n"
     text += table(["N", "found", "rx msg/s", "us/rx msg", "raw parse us", "setpoints/s", "us/setpoint",
                    "raw encode us"], rows)  # fmt: skip

@@ -1,7 +1,7 @@
 """``gs bench memory``: peak resident memory (peak RSS) of the big workloads, each in a fresh process.
 
 - the SITL with N vehicles (default 256) armed, hovering and sending full telemetry, lockstep;
-- gs with N vehicles (254: one connection's system ids) and its tlog on: a Fleet, the control
+- gs with N vehicles (past 254 on two MAVLink networks) and its tlog on: a Fleet, the control
   loop ticking at 50 Hz and streaming setpoints, telemetry fed to it (``gs bench latency``'s
   set-up);
 - the calibration fit (default method) of a 2-minute, 120 Hz two-hand recording.
@@ -97,8 +97,8 @@ def run(sizes: tuple[int, ...], seconds: float, repeat: int) -> tuple[str, dict[
     workloads = {
         "sitl": (f"SITL, {n} vehicles hovering, full telemetry, {secs:g} s", _SITL.format(n=n, seconds=secs)),
         "gs": (
-            f"gs, {min(n, 254)} vehicles, control loop + tlog, {secs:g} s",
-            _GS.format(n=min(n, 254), seconds=secs),
+            f"gs, {n} vehicles, control loop + tlog, {secs:g} s",
+            _GS.format(n=n, seconds=secs),
         ),
         "calibration": ("calibration fit, 2 min 120 Hz two-hand recording", _CALIBRATION.format()),
     }
