@@ -51,10 +51,10 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
     from groundstation.flight.loop import SwarmLoop
     from groundstation.flight.operator_flight import check_operator, operator_flight
     from groundstation.flight.pilots import CoursePilot
+    from groundstation.flight.scoring import vehicle_rows
     from groundstation.flight.sitl_launch import SITL_ORIGIN, launch_sitl
     from groundstation.link.config import on_networks
     from groundstation.link.fleet import Fleet, FleetConfig
-    from groundstation.link.ids import label, network_of, sysid_of
     from groundstation.swarm.leader import DofCommand
 
     course = load_course(args.course) if args.course else None
@@ -172,9 +172,6 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                                                        if fleet.snapshot(s).landed_state == "on_ground"),
                                        10, "disarmed")  # fmt: skip
             await sleep(clock, 0.5)
-            rates = {s: fleet.vehicles[s].stream.sent for s in ids}
-            snaps = {s: fleet.snapshot(s) for s in ids}
-            lost_events = {s: sum(1 for a in fleet.alerts if a.sysid == s and "link lost" in a.text) for s in ids}
             jitter = np.array(loop.stats.jitter_s) * 1000
             latency = np.array(loop.stats.latency_s) * 1000
             sending = np.array(loop.stats.send_s) * 1000
@@ -189,15 +186,7 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                 "duration_s": round(clock.now() - t_start, 2),
                 "wall_s": round(time.monotonic() - wall_start, 2),
                 "flight_s": round(flight_s, 2),
-                "vehicles": [
-                    {"vehicle": label(s), "network": network_of(s), "sysid": sysid_of(s),
-                     "role": "leader" if s == ids[0] else "follower",
-                     "setpoint_rate_hz": round(rates[s] / max(flight_s, 1e-9), 1),
-                     "link_lost_events": lost_events[s], "packet_loss": round(snaps[s].packet_loss, 3),
-                     "final_mode": snaps[s].mode,
-                     "armed_at_end": snaps[s].armed, "landed": landed[s].ok}
-                    for s in ids
-                ],
+                "vehicles": vehicle_rows(fleet, ids, flight_s, {s: landed[s].ok for s in ids}),
                 "course": None if course is None else {
                     "name": course.name, "completed": bool(progress and progress.completed),
                     "time_s": round(gate_times[-1], 2) if progress and progress.completed else None,
@@ -227,6 +216,8 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
                                "p99": _pct(latency, 99),
                                "send_p50": _pct(sending, 50),
                                "send_p99": _pct(sending, 99)},
+                "station": {"networks": len(set(networks)) if networks else 1, "tlog": not args.no_tlog,
+                            "peak_rss_mb": _peak_rss_mb()},
             })  # fmt: skip
     finally:
         if launch is not None:
@@ -249,6 +240,18 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             "setpoint_rate_hz": [v.get("setpoint_rate_hz") for v in sitl.get("vehicles", [])],
         }
     return report
+
+
+def _peak_rss_mb() -> float | None:
+    """This process's peak resident memory (VmHWM; Linux), or None where it is not reported."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return round(int(line.split()[1]) / 1024, 1)
+    except OSError:
+        pass
+    return None
 
 
 async def _each_again(fleet: Any, step: Any, ids: list[int], attempts: int = STEP_ATTEMPTS) -> dict[int, Any]:

@@ -18,6 +18,7 @@ import numpy as np
 
 from groundstation.course.course import Course, GateProgress, collision_monitor, gate_frame
 from groundstation.flight.fly import HARD_LANDING_MPS, collisions_drone
+from groundstation.link.ids import label, network_of, sysid_of
 
 CLEAR_OF_LAST_GATE_M = 3.0  # every vehicle this far past the last gate before the flight ends
 MAV_LANDED_STATE_ON_GROUND = 1
@@ -98,9 +99,6 @@ def flight_report(score: CourseScore, fleet: Any, loop: Any, duration_s: float, 
     """The ``gs-flight-report`` v1 of a flight that has landed: ``loop`` is its SwarmLoop,
     ``landed`` whether each vehicle's land command succeeded, ``pilot`` who flew it."""
     ids = score.sysids
-    snaps = {s: fleet.snapshot(s) for s in ids}
-    rates = {s: fleet.vehicles[s].stream.sent for s in ids}
-    lost_events = {s: sum(1 for a in fleet.alerts if a.sysid == s and "link lost" in a.text) for s in ids}
     stats = loop.stats
     jitter, latency = np.array(stats.jitter_s) * 1000, np.array(stats.latency_s) * 1000
     sending, late = np.array(stats.send_s) * 1000, np.array(stats.timer_late_s) * 1000
@@ -109,11 +107,7 @@ def flight_report(score: CourseScore, fleet: Any, loop: Any, duration_s: float, 
     return {
         "format": "gs-flight-report", "version": 1,
         "duration_s": round(duration_s, 2), "flight_s": round(flight_s, 2),
-        "vehicles": [{"sysid": s, "role": "leader" if s == ids[0] else "follower",
-                      "setpoint_rate_hz": round(rates[s] / max(flight_s, 1e-9), 1),
-                      "link_lost_events": lost_events[s], "packet_loss": round(snaps[s].packet_loss, 3),
-                      "final_mode": snaps[s].mode, "armed_at_end": snaps[s].armed, "landed": landed.get(s, False)}
-                     for s in ids],
+        "vehicles": vehicle_rows(fleet, ids, flight_s, landed),
         "course": score.course_dict(),
         "collisions": score.collisions_dict(),
         "min_separation_m": round(stats.min_separation_m, 3),
@@ -125,6 +119,23 @@ def flight_report(score: CourseScore, fleet: Any, loop: Any, duration_s: float, 
         "latency_ms": {"p50": pct(latency, 50), "p99": pct(latency, 99),
                        "send_p50": pct(sending, 50), "send_p99": pct(sending, 99)},
     }  # fmt: skip
+
+
+def vehicle_rows(fleet: Any, ids: Sequence[int], flight_s: float, landed: dict[int, bool]) -> list[dict[str, Any]]:
+    """A report's ``vehicles``: each vehicle's name (``network:sysid`` past network 0), role,
+    setpoint rate, link losses and how it ended; the first of ``ids`` is the leader."""
+    rows = []
+    for s in ids:
+        snap = fleet.snapshot(s)
+        rows.append({
+            "vehicle": label(s), "network": network_of(s), "sysid": sysid_of(s),
+            "role": "leader" if s == ids[0] else "follower",
+            "setpoint_rate_hz": round(fleet.vehicles[s].stream.sent / max(flight_s, 1e-9), 1),
+            "link_lost_events": sum(1 for a in fleet.alerts if a.sysid == s and "link lost" in a.text),
+            "packet_loss": round(snap.packet_loss, 3), "final_mode": snap.mode, "armed_at_end": snap.armed,
+            "landed": landed.get(s, False),
+        })  # fmt: skip
+    return rows
 
 
 def sitl_collisions(summary: dict[str, Any]) -> dict[str, int]:
