@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from groundstation.link.mav import fast_parse
+
 log = logging.getLogger(__name__)
 
 Address = tuple[str, int]
@@ -172,6 +174,15 @@ class UdpLink:
         """Parse one datagram from ``addr``: its well-formed messages; everything else is counted."""
         self.counters.rx_datagrams += 1
         parser = self._parser(addr)
+        # Setpoints and most commands are plain, unsigned frames: decoded with structs, exactly
+        # as pymavlink would (a quarter of the simulator's time at 256 vehicles went to
+        # pymavlink's byte-wise parser); anything else takes pymavlink's path below.
+        fast = fast_parse(parser, data)
+        if fast is not None:
+            self.counters.rx_messages += len(fast)
+            if fast:
+                self.peers[addr] = self.now_s
+            return [(msg, addr) for msg in fast]
         signing = parser.signing
         bad_sig, rejected, replayed = signing.badsig_count, signing.reject_count, parser.replayed
         try:
