@@ -30,6 +30,7 @@ MAX_LAG_S = 0.25  # behind schedule by more than this: drop the backlog instead 
 class RunStats:
     frames: int = 0
     overruns: int = 0
+    overrun_at_s: list[float] = field(default_factory=list)  # simulated time of each (the first 100)
     wall_s: float = 0.0
     sim_s: float = 0.0
     busy_s: float = 0.0
@@ -86,6 +87,8 @@ class Runner:
                     lag = end - (wall0 + (self.sim.frame - frames0) * FRAME_S / self.speed)
                     if lag > MAX_LAG_S:
                         self.stats.overruns += 1
+                        if len(self.stats.overrun_at_s) < 100:
+                            self.stats.overrun_at_s.append(round(self.sim.t_s, 2))
                         wall0 += lag
                 if self.status is not None and end >= next_status:
                     self._print_status(end, last_status)
@@ -165,6 +168,7 @@ def summary(sim: Simulation, fleet: Fleet, stats: RunStats) -> dict[str, Any]:
         "handler_errors": fleet.handler_errors,
         "frames": stats.frames,
         "overruns": stats.overruns,
+        "overrun_at_s": stats.overrun_at_s,
     }
 
 

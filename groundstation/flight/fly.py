@@ -237,6 +237,7 @@ async def fly(args: argparse.Namespace) -> dict[str, Any]:
             "speed": args.sitl_speed,
             "sim_time_s": sitl.get("sim_time_s"),
             "overruns": sitl.get("overruns"),
+            "overrun_at_s": sitl.get("overrun_at_s"),
             "setpoint_rate_hz": [v.get("setpoint_rate_hz") for v in sitl.get("vehicles", [])],
         }
     return report
