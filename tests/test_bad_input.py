@@ -250,6 +250,7 @@ ROWS: list[Row] = [
     prof("std-text", "bad.yaml", profile(_set("dofs.x.std", "wide"))),
     prof("min-cutoff", "bad.yaml", profile(_set("filter.min_cutoff_hz", -1.0))),
     prof("neutral-tau", "bad.yaml", profile(_set("filter.neutral_tau_s", -1.0))),
+    prof("rest-zone", "bad.yaml", profile(_set("filter.rest_zone", 0.9))),
     prof("filter-text", "bad.yaml", profile(_set("filter", "smooth"))),
     prof("binary", "bad.yaml", b"\xff\xfe\x00\x01garbage"),
     flag("profile", "name", "profile name '../x'", "show", "--profiles-dir", "{d}/profiles", "../x"),

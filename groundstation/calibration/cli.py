@@ -12,6 +12,8 @@ from typing import TYPE_CHECKING, TextIO
 
 from groundstation.cliutil import OneLineParser
 
+REPEAT_UNTRUSTED = 1  # times the maneuvers of an untrusted DoF are repeated by default
+
 if TYPE_CHECKING:
     from groundstation.calibration.model import DofModel
     from groundstation.calibration.run import CalibrationRun
@@ -61,9 +63,9 @@ def parser() -> OneLineParser:
     p.add_argument(
         "--repeat-untrusted",
         type=int,
-        default=1,
+        default=REPEAT_UNTRUSTED,
         metavar="N",
-        help="repeat the maneuvers of a DoF without a trustworthy mapping up to N times (default 1)",
+        help=f"repeat the maneuvers of a DoF without a trustworthy mapping up to N times (default {REPEAT_UNTRUSTED})",
     )
     p.add_argument("--force", action="store_true", help="overwrite an existing profile")
     return p

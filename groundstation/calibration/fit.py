@@ -83,6 +83,7 @@ class Options:
     grid: bool = True  # 7. resample on a uniform 30 Hz grid
     bridge: bool = True  # integrals interpolate across dropouts in the fit
     neutral_tracking: bool = True  # at runtime, a velocity DoF's neutral follows a resting hand
+    rest_tracking: bool = True  # at runtime, a position DoF near its rest is followed back to it
 
 
 def fit(rec: Recording, method: str = "default", options: Options | None = None) -> dict[str, DofModel]:

@@ -6,7 +6,9 @@ smoothed by a One-Euro filter first (Casiez, Roussel & Vogel, "1€ Filter", CHI
 low-pass whose cutoff rises with speed, so a still hand is steady and a moving one lags little.
 
 A velocity DoF's neutral pose follows a resting hand (deviation within twice the dead band)
-with the profile's ``filter.neutral_tau_s`` (5 s), so slow posture drift never turns into swarm motion. A DoF whose
+with the profile's ``filter.neutral_tau_s`` (5 s), so slow posture drift never turns into swarm motion;
+a position DoF whose value stays within ``filter.rest_zone`` of its range from rest is followed
+back to rest with the same time constant, so that drift never becomes a standing offset. A DoF whose
 variables are not all tracked in a frame, or that the profile marks untrusted, gives no value:
 the caller holds it (stale input means hold, never repeat the last command).
 """
@@ -60,11 +62,17 @@ class ProfileMapper:
         out = {}
         for dof, m in self.models.items():
             xi = x[self._pos[dof]]
+            tau = self.profile.filter.neutral_tau_s
             if m.mode == "position":
-                out[dof] = float(m.position(xi[None, :])[0]) - self._offset[dof]
+                value = float(m.position(xi[None, :])[0]) - self._offset[dof]
+                out[dof] = value
+                zone = self.profile.filter.rest_zone * m.range
+                if zone > 0 and dt > 0 and tau > 0 and abs(value - m.rest) <= zone:
+                    # A hand resting near its rest pose creeps: a value that stays close to rest
+                    # is followed back to it, so the drift never becomes a standing offset.
+                    self._offset[dof] += (1.0 - math.exp(-dt / tau)) * (value - m.rest)
                 continue
             out[dof] = float(m.velocity(xi[None, :], self._neutral[dof])[0])
-            tau = self.profile.filter.neutral_tau_s
             if m.deadband is not None and dt > 0 and tau > 0:
                 # A resting hand creeps: while the deviation stays inside the neutral zone (twice the
                 # dead band) the neutral follows it slowly, so the drift never grows into motion.

@@ -53,6 +53,14 @@ class FilterSettings:
     beta: float = 0.02
     d_cutoff_hz: float = 1.0
     neutral_tau_s: float = 5.0  # velocity DoFs: how fast the neutral follows a resting hand (0: never)
+    # Position DoFs: a value that stays within this fraction of the DoF's range from its rest is
+    # taken for the drift of a resting hand and followed back to rest with neutral_tau_s (0: never).
+    rest_zone: float = 0.15
+
+    @classmethod
+    def for_method(cls, method: str) -> FilterSettings:
+        """The paper's method runs its mappings as fitted: no rest tracking of position DoFs."""
+        return cls(rest_zone=0.0) if method == "paper" else cls()
 
 
 @dataclass
@@ -226,9 +234,12 @@ def profile_from_dict(obj: Any) -> Profile:
         _num(f.get("beta", 0.02), "filter.beta"),
         _num(f.get("d_cutoff_hz", 1.0), "filter.d_cutoff_hz", True),
         _num(f.get("neutral_tau_s", 5.0), "filter.neutral_tau_s"),
+        _num(f.get("rest_zone", 0.0), "filter.rest_zone"),
     )
     if filt.neutral_tau_s < 0:
         raise _Bad(f"filter.neutral_tau_s: expected 0 (off) or a positive number, got {filt.neutral_tau_s}")
+    if not 0 <= filt.rest_zone <= 0.5:
+        raise _Bad(f"filter.rest_zone: expected 0 (off) to 0.5 (a fraction of the DoF's range), got {filt.rest_zone}")
     rec = obj.get("recording")
     return Profile(name, models, str(obj.get("method", "default")), str(obj.get("created", "")),
                    None if rec is None else str(rec), filt, dict(obj.get("meta") or {}))  # fmt: skip

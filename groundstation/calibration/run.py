@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from groundstation.calibration.model import DofModel
-from groundstation.calibration.profile import Profile, save_profile
+from groundstation.calibration.profile import FilterSettings, Profile, save_profile
 from groundstation.calibration.schedule import MANEUVERS, Schedule
 from groundstation.calibration.session import Progress, Session, SessionCancelled, SessionSource
 from groundstation.hands.recording import Maneuver, Recording
@@ -181,4 +181,4 @@ def build_profile(name: str, models: dict[str, DofModel], method: str, rec: Reco
         with contextlib.suppress(ValueError):
             ref = str(Path(recording_path).resolve().relative_to(profiles_root.resolve().parent))
     meta = {"source": rec.source, "frames": len(rec), "rate_hz": round(rec.rate_hz, 2)}
-    return Profile(name, models, method, recording=ref, meta=meta)
+    return Profile(name, models, method, recording=ref, filter=FilterSettings.for_method(method), meta=meta)

@@ -1,7 +1,9 @@
 """A battery of synthetic subjects through a calibration method, scored against the truth.
 
-For each subject: one calibration recording (seed s, the default maneuver order) is fitted; a
-second recording of the same subject (another seed, another maneuver order) is held out. Per
+For each subject: one calibration session (seed s, the default maneuver order) is recorded and
+fitted as ``gs calibrate`` does it, repeating once the maneuvers of a DoF without a trustworthy
+mapping (its default ``--repeat-untrusted 1``) and fitting again on everything; a second
+recording of the same subject (another seed, another maneuver order) is held out. Per
 DoF the score is whether the fitted mode matches the subject's strategy, whether the feature
 family does (which hands, and palm position / palm rotation / fingers), and the held-out R^2
 of ``gs profile evaluate``.
@@ -10,17 +12,20 @@ of ``gs profile evaluate``.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from groundstation.calibration.cli import REPEAT_UNTRUSTED
 from groundstation.calibration.fit import Options, fit
 from groundstation.calibration.mapping import evaluate
 from groundstation.calibration.model import DofModel
 from groundstation.calibration.profile import FilterSettings, Profile
-from groundstation.calibration.schedule import DEFAULT_ORDER, Schedule
+from groundstation.calibration.schedule import DEFAULT_ORDER, MANEUVERS, Schedule
 from groundstation.hands.features import family
-from groundstation.hands.sources.synthetic import Subject, battery, record_session
+from groundstation.hands.frame import HandTrack
+from groundstation.hands.recording import Recording
+from groundstation.hands.sources.synthetic import Subject, SyntheticOperator, battery, record_session
 
 DOFS = ("x", "y", "z", "s")
 WEIGHT_SHARE = 0.25  # a selected variable counts toward the family if its weight is >= 25% of the largest
@@ -58,16 +63,39 @@ def _fam_text(f: tuple[frozenset[str], str]) -> str:
     return f"{hands} {f[1]}"
 
 
-def score_subject(subject: Subject, method: str, seed: int = 1,
-                  options: Options | None = None) -> tuple[list[DofScore], float]:  # fmt: skip
-    rec = record_session(subject, Schedule(), seed)
-    order = tuple(np.random.default_rng(seed + 1000).permutation(DEFAULT_ORDER))
-    held = record_session(subject, Schedule(order), seed + 1)
+def calibrate(subject: Subject, method: str, seed: int = 1, options: Options | None = None,
+              repeats: int = REPEAT_UNTRUSTED) -> tuple[dict[str, DofModel], Recording, float]:  # fmt: skip
+    """The models ``gs calibrate`` saves for ``subject``: the session, then up to ``repeats``
+    repeats of the maneuvers of untrusted DoFs (the same operator carrying on), each followed by
+    a fit of everything recorded; and the recording, and the first fit's time."""
+    op = SyntheticOperator(subject, seed)
+    schedule = Schedule()
+    rec = record_session(subject, schedule, seed, op)
     t0 = time.perf_counter()
     models = fit(rec, method, options)
     fit_s = time.perf_counter() - t0
+    for _ in range(repeats):
+        bad = [d for d, m in models.items() if not m.trusted]
+        again = tuple(m for m in schedule.order if MANEUVERS[m][0] in bad)
+        if not again:
+            break
+        schedule = Schedule(again, schedule.config, start_s=float(rec.track.t_s[-1]))
+        more = record_session(subject, schedule, seed, op)
+        rec = Recording(HandTrack.concat([rec.track, more.track]), np.vstack([rec.target, more.target]),
+                        rec.maneuvers + more.maneuvers, rec.source, rec.meta)  # fmt: skip
+        models = fit(rec, method, options)
+    return models, rec, fit_s
+
+
+def score_subject(subject: Subject, method: str, seed: int = 1,
+                  options: Options | None = None) -> tuple[list[DofScore], float]:  # fmt: skip
+    models, _, fit_s = calibrate(subject, method, seed, options)
+    order = tuple(np.random.default_rng(seed + 1000).permutation(DEFAULT_ORDER))
+    held = record_session(subject, Schedule(order), seed + 1)
     opt = options or Options()
-    filt = FilterSettings() if opt.neutral_tracking else FilterSettings(neutral_tau_s=0.0)
+    base = FilterSettings.for_method(method)
+    filt = replace(base, neutral_tau_s=base.neutral_tau_s if opt.neutral_tracking else 0.0,
+                   rest_zone=base.rest_zone if opt.rest_tracking else 0.0)  # fmt: skip
     ev = evaluate(Profile("study", models, method, filter=filt), held)
     out = []
     for dof in DOFS:

@@ -67,6 +67,18 @@ class HandTrack:
         )
 
     @classmethod
+    def concat(cls, tracks: list[HandTrack]) -> HandTrack:
+        """The frames of ``tracks`` one after the other (their clocks are kept as they are)."""
+        return cls(
+            t_s=np.concatenate([t.t_s for t in tracks]),
+            present={h: np.concatenate([t.present[h] for t in tracks]) for h in HANDS},
+            palm_mm={h: np.concatenate([t.palm_mm[h] for t in tracks]) for h in HANDS},
+            quat_wxyz={h: np.concatenate([t.quat_wxyz[h] for t in tracks]) for h in HANDS},
+            tips_mm={h: np.concatenate([t.tips_mm[h] for t in tracks]) for h in HANDS},
+            confidence={h: np.concatenate([t.confidence[h] for t in tracks]) for h in HANDS},
+        )
+
+    @classmethod
     def from_frames(cls, frames: list[HandFrame]) -> HandTrack:
         track = cls.empty(len(frames))
         track.t_s[:] = [f.t_s for f in frames]

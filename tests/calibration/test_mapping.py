@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from groundstation.calibration.fit import fit
 from groundstation.calibration.mapping import ProfileMapper
-from groundstation.calibration.profile import Profile
+from groundstation.calibration.profile import FilterSettings, Profile
 from groundstation.calibration.schedule import Schedule
 from groundstation.hands.filter import OneEuro
 from groundstation.hands.frame import HandFrame
@@ -41,8 +43,14 @@ def common_profile() -> Profile:
     return Profile("c", fit(record_session(preset("common"), Schedule(), seed=1)))
 
 
-def _rest_frames(subject_name: str = "common", shift_mm: float = 0.0, n: int = 60) -> list[HandFrame]:
-    op = SyntheticOperator(preset(subject_name).with_(dropout_per_s=0.0, drift_mm_per_sqrt_s=0.0), seed=3)
+def _rest_frames(
+    subject_name: str = "common", shift_mm: float = 0.0, n: int = 60, still: bool = False
+) -> list[HandFrame]:
+    """A resting operator at 60 Hz (``still``: without tremor or sensor noise either)."""
+    subject = preset(subject_name).with_(dropout_per_s=0.0, drift_mm_per_sqrt_s=0.0)
+    if still:
+        subject = subject.with_(tremor_mm=0.0, noise_mm=0.0, noise_deg=0.0)
+    op = SyntheticOperator(subject, seed=3)
     t = np.arange(n) / 60.0
     track = op.render(t, lambda tt: (np.zeros((len(tt), 4)), np.zeros((len(tt), 4))))
     track.palm_mm["right"][:, 1] += shift_mm
@@ -90,6 +98,28 @@ def test_tare_recentres_on_the_operators_pose(common_profile: Profile):
     after = mapper.update(raised[-1]).value["z"]
     assert after is not None and abs(after) < 0.05
     assert not mapper.tare([HandFrame(0.0, None, None)])
+
+
+def test_a_position_dof_resting_near_rest_is_followed_back_but_a_held_command_stays(common_profile: Profile):
+    z = common_profile.dofs["z"]
+    assert z.mode == "position" and common_profile.filter.rest_zone == 0.15 and common_profile.filter.neutral_tau_s == 5
+
+    def after(shift_mm: float, settings: FilterSettings) -> tuple[float, float, float]:
+        mapper = ProfileMapper(replace(common_profile, filter=settings), smooth=False)
+        values = [mapper.update(f).value["z"] for f in _rest_frames(shift_mm=shift_mm, n=601, still=True)]  # 10 s
+        assert all(v is not None for v in values)
+        return values[0], values[30], values[-1]  # type: ignore[return-value]
+
+    # 10 mm above the rest pose, about 0.12 m of z, inside the zone (15% of the 1.5 m range):
+    # taken for drift and followed back with the 5 s time constant: e^-2 of it is left at 10 s.
+    first, half_s, last = after(10.0, common_profile.filter)
+    assert 0.08 < first < 0.2 and half_s == pytest.approx(first * np.exp(-0.1), rel=0.02)
+    assert last == pytest.approx(first * np.exp(-2.0), rel=0.05)
+    # 40 mm above (0.5 m, a command beyond the zone) is held as it is, and so is 10 mm without the zone.
+    first, _, last = after(40.0, common_profile.filter)
+    assert first > 0.3 and last == pytest.approx(first, abs=1e-9)
+    first, _, last = after(10.0, FilterSettings(rest_zone=0.0))
+    assert last == pytest.approx(first, abs=1e-9)
 
 
 def test_leader_config_scales_by_what_calibration_showed():

@@ -5,7 +5,7 @@ name: example
 created: '2026-12-13T00:00:00Z'
 recording: null
 method: default
-filter: {min_cutoff_hz: 1.0, beta: 0.02, d_cutoff_hz: 1.0, neutral_tau_s: 5.0}
+filter: {min_cutoff_hz: 1.0, beta: 0.02, d_cutoff_hz: 1.0, neutral_tau_s: 5.0, rest_zone: 0.15}
 meta: {source: synthetic, subject: common/mild, seed: 0, frames: 5220}
 dofs:
   x:

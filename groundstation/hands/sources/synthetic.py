@@ -236,10 +236,13 @@ class SyntheticOperator:
         return present
 
 
-def record_session(subject: Subject, schedule: Schedule, seed: int = 0) -> Recording:
-    """The recording of ``subject`` imitating ``schedule`` (what a calibration session saves)."""
-    op = SyntheticOperator(subject, seed)
-    t = op.times(schedule.duration_s)
+def record_session(subject: Subject, schedule: Schedule, seed: int = 0,
+                   operator: SyntheticOperator | None = None) -> Recording:  # fmt: skip
+    """The recording of ``subject`` imitating ``schedule`` (what a calibration session saves).
+    ``operator`` carries on an earlier recording's operator (its drift, its random stream), for a
+    schedule that continues that session's clock (``Schedule(..., start_s=...)``)."""
+    op = operator or SyntheticOperator(subject, seed)
+    t = schedule.start_s + op.times(schedule.duration_s - schedule.start_s)
     track = op.imitate(schedule, t)
     target, _ = schedule.target(t)
     strategies = {d: _describe(st) for d, st in subject.strategies.items()}
