@@ -62,7 +62,7 @@ def pilot_for(cond: Condition, participant: Participant) -> str:
 def fly_args(study: Study, trial_dir: Path, pilot: str = "auto", **person: Any) -> argparse.Namespace:
     """The arguments ``gs fly --headless --sitl N --pilot PILOT ...`` would parse, for one trial."""
     return argparse.Namespace(
-        headless=True, sitl=study.drones, connect=None, drones=0, autopilot=study.autopilot,
+        headless=True, sitl=study.drones, connect=None, network=None, drones=0, autopilot=study.autopilot,
         sitl_speed=study.sitl_speed, course=course_argument(study), pilot=pilot, duration=None,
         timeout=study.timeout_s, report=None, force=False, no_tlog=False, sessions_dir=trial_dir,
         profile=person.get("profile"), profiles_dir=person.get("profiles_dir"), input=person.get("input"),
