@@ -82,7 +82,10 @@ def test_replication_3_participants_2_conditions_5_runs(tmp_path: Path, capsys: 
     rep = json.loads((hand / "report.json").read_text())
     assert rep["pilot"]["kind"] == "hands" and rep["pilot"]["clutch_engages"] >= 1
     rec = read_recording(hand / "input.jsonl.gz")
-    assert rec.meta["profile"] == "S1" and 55 < rec.rate_hz < 65 and rec.duration_s > 0.8 * rep["flight_s"]
+    # Stamped on simulated time: 60 Hz (on the wall clock it would read 360 Hz at 6 x). A busy
+    # machine drops frames as a tracker would (the source skips after a stall), so the lower
+    # bound leaves room for that; the figure is not a speed target.
+    assert rec.meta["profile"] == "S1" and 40 < rec.rate_hz < 65 and rec.duration_s > 0.8 * rep["flight_s"]
     remote = json.loads((next(d for d in sorted(trials.iterdir()) if "-R-" in d.name) / "report.json").read_text())
     assert remote["pilot"]["kind"] == "remote" and remote["pilot"]["lag_s"] == pytest.approx(0.45)
     with capsys.disabled():
