@@ -180,11 +180,11 @@ def main(argv: Sequence[str] | None = None, prog: str = "gs sitl") -> int:
             parser.error(f"argument --{port_arg.replace('_', '-')}: expected a port in 1..65535")
     if args.api_base_port + args.drones - 1 > 65535:
         parser.error("argument --api-base-port: the API ports of all drones must fit below 65536")
-    if args.network_size is None:
-        from sitl.networks import balanced_network_size
+    from sitl.networks import balanced_network_size, network_count
 
+    if args.network_size is None:
         args.network_size = balanced_network_size(args.drones)
-    networks = -(-args.drones // args.network_size)
+    networks = network_count(args.drones, args.network_size)
     if args.gcs_port + networks - 1 > 65535:
         parser.error(f"argument --gcs-port: the GCS ports of all {networks} networks must fit below 65536")
 

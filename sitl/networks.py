@@ -10,10 +10,14 @@ from __future__ import annotations
 MAX_NETWORK_SIZE = 254
 
 
+def network_count(drones: int, network_size: int = MAX_NETWORK_SIZE) -> int:
+    """How many networks ``drones`` vehicles take, ``network_size`` to a network."""
+    return -(-drones // network_size)
+
+
 def balanced_network_size(drones: int) -> int:
     """Vehicles per network when ``drones`` are split evenly over as few networks as hold them."""
-    networks = -(-drones // MAX_NETWORK_SIZE)
-    return -(-drones // networks)
+    return -(-drones // network_count(drones))
 
 
 def network_of(i: int, network_size: int) -> int:

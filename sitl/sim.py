@@ -54,7 +54,7 @@ class SimConfig:
 
     @property
     def networks(self) -> int:
-        return -(-self.drones // self.per_network)
+        return networks.network_count(self.drones, self.per_network)
 
     def autopilot_of(self, i: int) -> str:
         return self.autopilots[i % len(self.autopilots)]

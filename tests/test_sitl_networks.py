@@ -6,14 +6,14 @@ from __future__ import annotations
 import pytest
 
 from sitl.endpoint import Fleet, Ports
-from sitl.networks import balanced_network_size
+from sitl.networks import balanced_network_size, network_count
 from sitl.sim import SimConfig, Simulation
 
 
 @pytest.mark.parametrize(("drones", "size"), [(1, 1), (254, 254), (255, 128), (256, 128), (600, 200), (1024, 205)])
 def test_networks_are_as_few_as_hold_the_vehicles_and_split_evenly(drones, size):
     assert balanced_network_size(drones) == size
-    assert -(-drones // size) == -(-drones // 254)
+    assert network_count(drones, size) == network_count(drones)
 
 
 def test_three_hundred_vehicles_on_two_networks_of_150():

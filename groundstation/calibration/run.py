@@ -17,7 +17,7 @@ import numpy as np
 
 from groundstation.calibration.model import DofModel
 from groundstation.calibration.profile import FilterSettings, Profile, save_profile
-from groundstation.calibration.schedule import MANEUVERS, Schedule
+from groundstation.calibration.schedule import Schedule
 from groundstation.calibration.session import Progress, Session, SessionCancelled, SessionSource
 from groundstation.hands.recording import Maneuver, Recording
 
@@ -105,10 +105,10 @@ class CalibrationRun:
 
     def repeat_schedule(self, dofs: list[str]) -> Schedule:
         """The maneuvers of ``dofs``, in the session's order, continuing the session clock."""
-        again = tuple(m for m in self.schedule.order if MANEUVERS[m][0] in dofs)
-        if not again:
+        again = self.schedule.repeat(dofs, self.session.end_s)
+        if again is None:
             raise ValueError(f"no maneuver moves {', '.join(dofs) or 'nothing'}")
-        return Schedule(again, self.schedule.config, start_s=self.session.end_s)
+        return again
 
     def repeat(self, dofs: list[str]) -> dict[str, DofModel]:
         return self.record(self.repeat_schedule(dofs))

@@ -68,6 +68,12 @@ class Schedule:
             t += cfg.maneuver_s
         self.duration_s = t + cfg.rest_s
 
+    def repeat(self, dofs: list[str], start_s: float) -> Schedule | None:
+        """The maneuvers of ``dofs`` in this schedule's order, from ``start_s`` on the same
+        clock (None when none of them moves one of ``dofs``)."""
+        again = tuple(m for m in self.order if MANEUVERS[m][0] in dofs)
+        return Schedule(again, self.config, start_s=start_s) if again else None
+
     def amplitude(self, name: str) -> float:
         cfg = self.config
         dof, sign = MANEUVERS[name]

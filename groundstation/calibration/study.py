@@ -21,7 +21,7 @@ from groundstation.calibration.fit import Options, fit
 from groundstation.calibration.mapping import evaluate
 from groundstation.calibration.model import DofModel
 from groundstation.calibration.profile import FilterSettings, Profile
-from groundstation.calibration.schedule import DEFAULT_ORDER, MANEUVERS, Schedule
+from groundstation.calibration.schedule import DEFAULT_ORDER, Schedule
 from groundstation.hands.features import family
 from groundstation.hands.frame import HandTrack
 from groundstation.hands.recording import Recording
@@ -69,18 +69,16 @@ def calibrate(subject: Subject, method: str, seed: int = 1, options: Options | N
     repeats of the maneuvers of untrusted DoFs (the same operator carrying on), each followed by
     a fit of everything recorded; and the recording, and the first fit's time."""
     op = SyntheticOperator(subject, seed)
-    schedule = Schedule()
-    rec = record_session(subject, schedule, seed, op)
+    session = Schedule()
+    rec = record_session(subject, session, seed, op)
     t0 = time.perf_counter()
     models = fit(rec, method, options)
     fit_s = time.perf_counter() - t0
     for _ in range(repeats):
-        bad = [d for d, m in models.items() if not m.trusted]
-        again = tuple(m for m in schedule.order if MANEUVERS[m][0] in bad)
-        if not again:
+        again = session.repeat([d for d, m in models.items() if not m.trusted], float(rec.track.t_s[-1]))
+        if again is None:
             break
-        schedule = Schedule(again, schedule.config, start_s=float(rec.track.t_s[-1]))
-        more = record_session(subject, schedule, seed, op)
+        more = record_session(subject, again, seed, op)
         rec = Recording(HandTrack.concat([rec.track, more.track]), np.vstack([rec.target, more.target]),
                         rec.maneuvers + more.maneuvers, rec.source, rec.meta)  # fmt: skip
         models = fit(rec, method, options)

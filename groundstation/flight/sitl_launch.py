@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from groundstation.link.frames import Geodetic
-from sitl.networks import balanced_network_size
+from sitl.networks import balanced_network_size, network_count
 
 SITL_ORIGIN = Geodetic(47.397742, 8.545594, 488.0)  # the simulator's default origin
 # The CPUs this process may use before it pins itself to one (see separate_cpus): read once, so a
@@ -121,7 +121,7 @@ def launch_sitl(drones: int, autopilot: str = "px4", speed: float = 1.0, world: 
     # an API port nobody has bound (with hundreds of vehicles, a few did in most runs): another
     # vehicle's API link then talked to it, and it answered that link as a peer.
     network_size = network_size or balanced_network_size(drones)
-    networks = -(-drones // network_size)
+    networks = network_count(drones, network_size)
     base = free_udp_block(3 * drones + networks)
     gcs_port = base + drones
     local_base = gcs_port + networks
