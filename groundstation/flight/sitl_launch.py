@@ -80,11 +80,6 @@ class SitlLaunch:
     networks: int = field(default=1, kw_only=True)  # MAVLink networks, on GCS ports gcs_port, gcs_port + 1, ...
 
     @property
-    def connection(self) -> str:
-        """Network 0's GCS connection (every vehicle's, up to 254)."""
-        return f"udpin:127.0.0.1:{self.gcs_port}"
-
-    @property
     def connections(self) -> tuple[str, ...]:
         return tuple(f"udpin:127.0.0.1:{self.gcs_port + n}" for n in range(self.networks))
 
