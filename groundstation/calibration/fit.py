@@ -66,6 +66,7 @@ DEADBAND_FRACTION = 0.1
 PARTICIPATE_R2 = 0.5
 PARTICIPATE_SHARE = 0.6
 TWO_HAND_MARGIN_R2 = 0.05
+OWN_CORR = 0.8
 KINDS = ("palm_position", "palm_rotation", "fingers")
 INT_NAMES = [f"int:{n}" for n in FEATURE_NAMES]
 
@@ -242,12 +243,15 @@ class _CvGroup:
         return chosen, best
 
 
-def _select(group: _CvGroup, hand_of: list[str], singles: list[float]) -> tuple[list[int], float, frozenset[str]]:
+def _select(group: _CvGroup, hand_of: list[str], singles: list[float],
+            own: np.ndarray) -> tuple[list[int], float, frozenset[str]]:  # fmt: skip
     """Which hands the operator uses for this DoF, then which of their variables.
 
     A hand takes part when its best variable alone predicts held-out maneuvers (R^2 at least
-    ``PARTICIPATE_R2`` and ``PARTICIPATE_SHARE`` of the best hand's), and both do when the gap
-    between the palms predicts clearly better than either hand alone; the greedy search then
+    ``PARTICIPATE_R2`` and ``PARTICIPATE_SHARE`` of the best hand's), and both do when a two-hand
+    variable predicts clearly better than either hand alone: the gap between the palms, or their
+    mean when each hand has a variable following the DoF through its own maneuvers (``own``, the
+    |correlation| of each variable with the target there, at least ``OWN_CORR``); the greedy search then
     runs over that hand's (or both hands' and the two-hand) variables only, starting from the
     best two-hand variable for a two-handed strategy when it is within ``TIE_R2`` of the best.
     """
@@ -255,9 +259,13 @@ def _select(group: _CvGroup, hand_of: list[str], singles: list[float]) -> tuple[
             for h in ("right", "left")}  # fmt: skip
     top = max(best.values())
     hands = {h for h, sc in best.items() if sc >= max(PARTICIPATE_R2, PARTICIPATE_SHARE * top)}
-    two_hand = max((sc for sc, hh in zip(singles, hand_of, strict=True) if hh == "pair"), default=-np.inf)
+    moving = {h for h in ("right", "left") if any(o >= OWN_CORR for o, hh in zip(own, hand_of, strict=True) if hh == h)}
+    two_kinds = ("both", "pair") if moving == {"right", "left"} else ("pair",)
+    two_hand = max((sc for sc, hh in zip(singles, hand_of, strict=True) if hh in two_kinds), default=-np.inf)
     if two_hand >= PARTICIPATE_R2 and two_hand > top + TWO_HAND_MARGIN_R2:
-        hands = {"right", "left"}  # only the two hands together carry it (the gap between the palms)
+        # Only the two hands together carry it: the gap between the palms, or their mean where
+        # each hand alone also moves for another DoF (the palms part along x to spread).
+        hands = {"right", "left"}
     if not hands:
         hands = {max(best, key=lambda h: best[h])}
     two = len(hands) == 2
@@ -272,6 +280,16 @@ def _select(group: _CvGroup, hand_of: list[str], singles: list[float]) -> tuple[
             seed = [max(both, key=lambda k: singles[k])]
     chosen, score = group.greedy(allowed, seed)
     return chosen, score, frozenset(hands)
+
+
+def _own_corr(Z: np.ndarray, y: np.ndarray, own: np.ndarray) -> np.ndarray:
+    """|Pearson correlation| of each column with ``y`` over the rows of the DoF's own maneuvers."""
+    if own.sum() < 3:
+        return np.zeros(Z.shape[1])
+    zc = Z[own] - Z[own].mean(0)
+    yc = y[own] - y[own].mean()
+    den = np.linalg.norm(zc, axis=0) * np.linalg.norm(yc)
+    return np.abs(zc.T @ yc) / np.maximum(den, 1e-12)
 
 
 def _hands_of(h: str) -> tuple[str, ...]:
@@ -312,6 +330,7 @@ def fit_default(rec: Recording, options: Options | None = None) -> dict[str, Dof
             models[dof] = _untrusted(dof, rest, rng, rate, "no maneuver moved this DoF")
             continue
         folds = _folds(ds, dof)
+        own = np.isin(ds.segment, [m for m in range(ds.n_maneuvers) if ds.maneuver_dofs[m] == dof])
         results = []
         single: list[tuple[float, str]] = []
         for kind in KINDS:
@@ -325,7 +344,7 @@ def fit_default(rec: Recording, options: Options | None = None) -> dict[str, Dof
                 singles = [group.score([k]) for k in range(len(cols))]
                 hand_of = ["pair" if names[c].endswith("palm_gap") else family(names[c])[0] for c in cols]
                 if opt.hands_first:
-                    chosen, score, hands = _select(group, hand_of, singles)
+                    chosen, score, hands = _select(group, hand_of, singles, _own_corr(Z, Y[rows, j], own[rows]))
                 else:
                     chosen, score = group.greedy(list(range(len(cols))))
                     hands = frozenset(h for k in chosen for h in _hands_of(hand_of[k]))

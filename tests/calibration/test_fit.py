@@ -55,6 +55,22 @@ def test_default_method_recovers_mode_family_and_predicts_a_held_out_session(nam
         assert scores[dof]["r2"] >= 0.85, (dof, scores[dof])
 
 
+def test_both_palms_carry_a_dof_that_each_hand_alone_mixes_with_the_spread():
+    # Two-hand position control with a wide gap for the spread: each palm's x also moves +-100 mm
+    # in the spread maneuvers, so neither hand alone predicts x (held-out R^2 0.26 at this gain),
+    # while the palms' midpoint cancels the gap. The fit must take both hands, not the best one.
+    strategies = dict(PRESETS["two-hand-position"])
+    strategies["s"] = Strategy("palm_gap", "position", ("right", "left"), gain=200.0)
+    models = fit(record_session(Subject("wide-gap", strategies), Schedule(), seed=3))
+    x = models["x"]
+    assert x.trusted and x.mode == "position"
+    assert x.features[0] == "both.palm.x" and x.hands == ["left", "right"]
+    assert x.quality["r2_cv"] >= 0.9
+    # The rule needs both hands to follow the DoF: a one-handed operator keeps one hand.
+    left = fit(record_session(preset("left-hand"), Schedule(), seed=3))
+    assert all(left[d].hands == ["left"] for d in "xyzs"), {d: left[d].features for d in "xyzs"}
+
+
 def test_the_lag_of_the_operator_is_found():
     for lag in (0.15, 0.45):
         subject = preset("common").with_(lag_s=lag)
