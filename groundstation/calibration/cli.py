@@ -112,8 +112,16 @@ def result_table(models: Mapping[str, DofModel]) -> str:
         feats = ", ".join(m.features) or "-"
         status = "ok" if m.trusted else "UNTRUSTED"
         rows.append(f"  {dof}  {m.mode:9s} {q:6.2f}  {m.lag_s:4.2f} s  {status:9s}  {feats}")
+        for hand, f in sorted(m.fallback.items()):
+            fq = f.quality.get("r2_cv", math.nan)
+            rows.append(f"     {hand + ' only':10s}{fq:6.2f}  {'':6s}  {'fallback':9s}  {', '.join(f.features)}")
         rows += [f"       ! {w}" for w in m.warnings]
-    return "  DoF mode      R²(cv)  lag     status     features (ranked)\n" + "\n".join(rows)
+    legend = (
+        "\n  (fallback: the DoF from one hand, in frames that lose the other)"
+        if any(models[d].fallback for d in ("x", "y", "z", "s"))
+        else ""
+    )
+    return "  DoF mode      R²(cv)  lag     status     features (ranked)\n" + "\n".join(rows) + legend
 
 
 def main(argv: Sequence[str] | None = None) -> int:

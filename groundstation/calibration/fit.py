@@ -34,6 +34,12 @@ deviation is measured by ``tools/calibration_study.py``; the README has the tabl
 7. Everything is resampled on a uniform 30 Hz grid per maneuver first, so the result does not
    depend on the sensor's rate or its timestamp jitter.
 
+8. A DoF the operator moves with both hands also gets a mapping from each hand alone (one that
+   its mapping does not need by itself), selected and fitted the same way over that hand's
+   variables in the DoF's mode, and kept when its held-out R^2 reaches ``FALLBACK_R2``. At
+   runtime it carries the DoF through frames that lose a hand the mapping needs, which would
+   otherwise hold it (trackers often lose one hand for a fraction of a second).
+
 A DoF whose held-out R^2 stays below ``TRUST_R2`` is marked untrusted with a warning.
 """
 
@@ -62,6 +68,7 @@ MAX_FEATURES = 4
 MIN_GAIN_R2 = 0.02
 TIE_R2 = 0.01
 TRUST_R2 = 0.6
+FALLBACK_R2 = 0.8
 DEADBAND_FRACTION = 0.1
 PARTICIPATE_R2 = 0.5
 PARTICIPATE_SHARE = 0.6
@@ -85,6 +92,7 @@ class Options:
     bridge: bool = True  # integrals interpolate across dropouts in the fit
     neutral_tracking: bool = True  # at runtime, a velocity DoF's neutral follows a resting hand
     rest_tracking: bool = True  # at runtime, a position DoF near its rest is followed back to it
+    fallback: bool = True  # 8. a two-hand DoF gets a one-hand mapping for frames that lose a hand
 
 
 def fit(rec: Recording, method: str = "default", options: Options | None = None) -> dict[str, DofModel]:
@@ -292,6 +300,31 @@ def _own_corr(Z: np.ndarray, y: np.ndarray, own: np.ndarray) -> np.ndarray:
     return np.abs(zc.T @ yc) / np.maximum(den, 1e-12)
 
 
+def _is_int(name: str) -> bool:
+    return name.startswith("int:")
+
+
+def _hand(name: str) -> str:
+    """right, left, both (the palms' mean) or pair (the gap between the palms)."""
+    return "pair" if name.endswith("palm_gap") else family(name)[0]
+
+
+def _one_hand(C: np.ndarray, y: np.ndarray, folds: np.ndarray, names: list[str], usable: np.ndarray,
+              hand: str, velocity: bool) -> tuple[float, list[int]]:  # fmt: skip
+    """The best mapping of a DoF from ``hand`` alone, in the DoF's mode: (held-out R^2, columns)."""
+    best: tuple[float, list[int]] = (-np.inf, [])
+    for kind in KINDS:
+        cols = [int(c) for c in usable if family(names[c]) == (hand, kind) and _is_int(names[c]) == velocity]
+        rows = np.isfinite(C[:, cols]).all(axis=1)
+        if len(cols) == 0 or rows.sum() < 20:
+            continue
+        Z, _, _ = zscore(C[rows][:, cols])
+        chosen, score = _CvGroup(Z, y[rows], folds[rows]).greedy(list(range(len(cols))))
+        if chosen and score > best[0]:
+            best = (score, [cols[k] for k in chosen])
+    return best
+
+
 def _hands_of(h: str) -> tuple[str, ...]:
     return ("right", "left") if h in ("both", "pair") else (h,)
 
@@ -304,6 +337,44 @@ def _folds(ds: Dataset, dof: str) -> np.ndarray:
         rows = np.nonzero(ds.segment == own[0])[0]
         folds[rows[len(rows) // 2 :]] = ds.n_maneuvers
     return folds
+
+
+@dataclass(frozen=True)
+class _Fixed:
+    """What a DoF's final fit shares between its mapping and its one-hand fallbacks."""
+
+    C: np.ndarray  # (n, 2F) candidates
+    y: np.ndarray  # (n,) the DoF's lag-shifted target
+    names: list[str]
+    neutral: np.ndarray  # (F,) the mean start pose
+    deadband: np.ndarray | None
+    lag_s: float
+    effective_n: bool
+    dof: str
+    velocity: bool
+    stats: tuple[float, float, float]  # the DoF's rest, range and rate
+
+
+def _final(f: _Fixed, cols: list[int], cv: float, hands: frozenset[str], extra: dict[str, float]) -> DofModel:
+    """The BIC ridge fit of ``cols`` on every row where they are tracked."""
+    rows = np.isfinite(f.C[:, cols]).all(axis=1)
+    Z, mean, std = zscore(f.C[rows][:, cols])
+    y = f.y[rows]
+    coef0, b0, _, _ = ridge_bic(Z, y, grid=np.array([0.0]))
+    rho = min(max(lag1_autocorrelation(y - b0 - Z @ coef0), 0.0), 0.99)
+    n_eff = len(y) * (1 - rho) / (1 + rho) if f.effective_n else float(len(y))
+    coef, intercept, ridge, df = ridge_bic(Z, y, n_eff=n_eff)
+    base = [c % len(FEATURE_NAMES) for c in cols]
+    rest, rng, rate = f.stats
+    return DofModel(
+        dof=f.dof, mode="velocity" if f.velocity else "position", features=[f.names[c] for c in cols],
+        weights=coef, mean=mean, std=std, intercept=intercept,
+        neutral=f.neutral[base] if f.velocity else np.zeros(len(base)), ridge=ridge, lag_s=f.lag_s,
+        deadband=f.deadband[base] if f.velocity and f.deadband is not None else None,
+        rest=rest, range=rng, rate=rate, hands=sorted(hands),
+        quality={"r2_fit": r2(y, intercept + Z @ coef), "r2_cv": float(cv), **extra,
+                 "df": df, "n": float(len(y)), "n_eff": n_eff},
+    )  # fmt: skip
 
 
 def fit_default(rec: Recording, options: Options | None = None) -> dict[str, DofModel]:
@@ -335,14 +406,14 @@ def fit_default(rec: Recording, options: Options | None = None) -> dict[str, Dof
         single: list[tuple[float, str]] = []
         for kind in KINDS:
             for velocity in (False, True):
-                cols = [c for c in usable if family(names[c])[1] == kind and names[c].startswith("int:") == velocity]
+                cols = [int(c) for c in usable if family(names[c])[1] == kind and _is_int(names[c]) == velocity]
                 rows = np.isfinite(C[:, cols]).all(axis=1)
                 if len(cols) == 0 or rows.sum() < 20:
                     continue
-                Z, mean, std = zscore(C[rows][:, cols])
+                Z, _, _ = zscore(C[rows][:, cols])
                 group = _CvGroup(Z, Y[rows, j], folds[rows])
                 singles = [group.score([k]) for k in range(len(cols))]
-                hand_of = ["pair" if names[c].endswith("palm_gap") else family(names[c])[0] for c in cols]
+                hand_of = [_hand(names[c]) for c in cols]
                 if opt.hands_first:
                     chosen, score, hands = _select(group, hand_of, singles, _own_corr(Z, Y[rows, j], own[rows]))
                 else:
@@ -354,24 +425,18 @@ def fit_default(rec: Recording, options: Options | None = None) -> dict[str, Dof
         near = [r for r in results if r[0] >= best - TIE_R2]
         score, velocity, chosen_cols, hands = min(near, key=lambda r: (r[1], len(r[2]), -r[0]))
         other = max((r[0] for r in results if r[1] != velocity), default=float("nan"))
-        rows = np.isfinite(C[:, chosen_cols]).all(axis=1)
-        Z, mean, std = zscore(C[rows][:, chosen_cols])
-        y = Y[rows, j]
-        coef0, b0, _, _ = ridge_bic(Z, y, grid=np.array([0.0]))
-        rho = min(max(lag1_autocorrelation(y - b0 - Z @ coef0), 0.0), 0.99)
-        n_eff = len(y) * (1 - rho) / (1 + rho) if opt.effective_n else float(len(y))
-        coef, intercept, ridge, df = ridge_bic(Z, y, n_eff=n_eff)
-        base = [c % len(FEATURE_NAMES) for c in chosen_cols]
-        model = DofModel(
-            dof=dof, mode="velocity" if velocity else "position", features=[names[c] for c in chosen_cols],
-            weights=coef, mean=mean, std=std, intercept=intercept,
-            neutral=neutral[base] if velocity else np.zeros(len(base)), ridge=ridge, lag_s=lag,
-            deadband=deadband[base] if velocity and deadband is not None else None,
-            rest=rest, range=rng, rate=rate, hands=sorted(hands),
-            quality={"r2_fit": r2(y, intercept + Z @ coef), "r2_cv": float(score), "r2_cv_other_mode": other,
-                     "df": df, "n": float(len(y)), "n_eff": n_eff},
-            ranking=[(n, float(s)) for s, n in sorted(single, reverse=True)[:5]],
-        )  # fmt: skip
+        fixed = _Fixed(C, Y[:, j], names, neutral, deadband, lag, opt.effective_n, dof, velocity, (rest, rng, rate))
+        model = _final(fixed, chosen_cols, score, hands, {"r2_cv_other_mode": other})
+        model.ranking = [(n, float(s)) for s, n in sorted(single, reverse=True)[:5]]
+        if opt.fallback and score >= TRUST_R2:
+            # A hand the operator uses, for the frames that lose a hand the mapping needs.
+            needs = {h for c in chosen_cols for h in _hands_of(_hand(names[c]))}
+            for h in sorted(needs | hands) if len(needs | hands) == 2 else ():
+                if needs == {h}:
+                    continue
+                cv, one = _one_hand(C, Y[:, j], folds, names, usable, h, velocity)
+                if cv >= FALLBACK_R2:
+                    model.fallback[h] = _final(fixed, one, cv, frozenset({h}), {})
         if score < TRUST_R2:
             model.trusted = False
             model.warnings.append(

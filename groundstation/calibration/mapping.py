@@ -8,20 +8,23 @@ low-pass whose cutoff rises with speed, so a still hand is steady and a moving o
 A velocity DoF's neutral pose follows a resting hand (deviation within twice the dead band)
 with the profile's ``filter.neutral_tau_s`` (5 s), so slow posture drift never turns into swarm motion;
 a position DoF whose value stays within ``filter.rest_zone`` of its range from rest is followed
-back to rest with the same time constant, so that drift never becomes a standing offset. A DoF whose
-variables are not all tracked in a frame, or that the profile marks untrusted, gives no value:
-the caller holds it (stale input means hold, never repeat the last command).
+back to rest with the same time constant, so that drift never becomes a standing offset. A DoF
+mapped from both hands runs on its one-hand fallback (when the profile has one) in frames that
+lose the other hand; a position fallback is kept on the two-hand value while both are tracked
+(``ALIGN_TAU_S``), so the switch does not jump. A DoF whose variables are not all tracked in a
+frame (and no fallback's are), or that the profile marks untrusted, gives no value: the caller
+holds it (stale input means hold, never repeat the last command).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from groundstation.calibration.dataset import nanmedian
-from groundstation.calibration.model import r2
+from groundstation.calibration.model import DofModel, r2
 from groundstation.calibration.profile import Profile
 from groundstation.hands.features import FEATURE_INDEX, features
 from groundstation.hands.filter import OneEuro
@@ -33,53 +36,113 @@ DOFS = ("x", "y", "z", "s")
 NEUTRAL_ZONE = 2.0  # velocity DoFs: deviations within this many dead bands count as a resting hand
 
 
+ALIGN_TAU_S = 1.0  # a position DoF's one-hand fallback follows the two-hand mapping's value this fast
+
+
 @dataclass(frozen=True)
 class DofOutput:
     t_s: float
     value: dict[str, float | None]  # position DoFs: the DoF's value; velocity DoFs: its rate
     tracked: bool  # every trusted DoF had its variables
+    one_hand: dict[str, str] = field(default_factory=dict)  # DoFs on a one-hand fallback -> that hand
+
+
+class _Run:
+    """One mapping's runtime state: where its variables are in the mapper's columns, the
+    re-centring of a position mapping, the neutral pose of a velocity mapping."""
+
+    def __init__(self, model: DofModel, columns: list[int]) -> None:
+        self.model = model
+        self.pos = [columns.index(FEATURE_INDEX[f]) for f in model.base_features]
+        self.offset = 0.0
+        self.neutral = model.neutral.copy()
+
+    def value(self, x: np.ndarray) -> float:
+        """The DoF's value (position) or rate (velocity); NaN when a variable is untracked."""
+        xi = x[self.pos]
+        if self.model.mode == "position":
+            return float(self.model.position(xi[None, :])[0]) - self.offset
+        return float(self.model.velocity(xi[None, :], self.neutral)[0])
+
+    def follow_rest(self, value: float, k: float, zone: float) -> None:
+        """A position value that stays within ``zone`` of rest is followed back to rest: a hand
+        resting near its rest pose creeps, and the drift must not become a standing offset."""
+        if zone > 0 and abs(value - self.model.rest) <= zone:
+            self.offset += k * (value - self.model.rest)
+
+    def follow_neutral(self, x: np.ndarray, k: float) -> None:
+        """While a velocity mapping's deviation stays inside the neutral zone (twice the dead band)
+        the neutral follows it slowly, so the drift of a resting hand never grows into motion."""
+        m = self.model
+        if m.deadband is None:
+            return
+        dev = x[self.pos] - self.neutral
+        if np.isfinite(dev).all() and (np.abs(dev) <= NEUTRAL_ZONE * m.deadband).all():
+            self.neutral += k * dev
+
+    def tare(self, pose: np.ndarray) -> None:
+        x = pose[self.pos]
+        if self.model.mode == "position":
+            self.offset = float(self.model.position(x[None, :])[0]) - self.model.rest
+        else:
+            self.neutral = x.copy()
 
 
 class ProfileMapper:
     def __init__(self, profile: Profile, smooth: bool = True) -> None:
         self.profile = profile
         self.models = {d: m for d, m in profile.dofs.items() if m.trusted and m.features}
-        self.columns = sorted({FEATURE_INDEX[f] for m in self.models.values() for f in m.base_features})
-        self._pos = {d: [self.columns.index(FEATURE_INDEX[f]) for f in m.base_features] for d, m in self.models.items()}
-        self._offset = {d: 0.0 for d in self.models}  # position DoFs: re-centring of the value
-        self._neutral = {d: m.neutral.copy() for d, m in self.models.items()}
+        every = [m for d in self.models.values() for m in (d, *d.fallback.values())]
+        self.columns = sorted({FEATURE_INDEX[f] for m in every for f in m.base_features})
+        self._runs = {d: _Run(m, self.columns) for d, m in self.models.items()}
+        self._fallbacks = {
+            d: {h: _Run(f, self.columns) for h, f in sorted(m.fallback.items())} for d, m in self.models.items()
+        }
         self._t: float | None = None
         self._last_position: dict[str, float] = {}
         f = profile.filter
         self.filter = OneEuro(len(self.columns), f.min_cutoff_hz, f.beta, f.d_cutoff_hz) if smooth else None
 
-    def _step(self, t_s: float, x: np.ndarray) -> dict[str, float]:
-        """One frame's (k,) variables -> per DoF value or rate (NaN where untracked)."""
+    def _step(self, t_s: float, x: np.ndarray) -> tuple[dict[str, float], dict[str, str]]:
+        """One frame's (k,) variables -> per DoF value or rate (NaN where untracked), and the
+        DoFs that ran on a one-hand fallback."""
         if self.filter is not None:
             x = self.filter(t_s, x)
         dt = 0.0 if self._t is None else max(t_s - self._t, 0.0)
         self._t = t_s
-        out = {}
-        for dof, m in self.models.items():
-            xi = x[self._pos[dof]]
-            tau = self.profile.filter.neutral_tau_s
-            if m.mode == "position":
-                value = float(m.position(xi[None, :])[0]) - self._offset[dof]
-                out[dof] = value
-                zone = self.profile.filter.rest_zone * m.range
-                if zone > 0 and dt > 0 and tau > 0 and abs(value - m.rest) <= zone:
-                    # A hand resting near its rest pose creeps: a value that stays close to rest
-                    # is followed back to it, so the drift never becomes a standing offset.
-                    self._offset[dof] += (1.0 - math.exp(-dt / tau)) * (value - m.rest)
+        settings = self.profile.filter
+        tau = settings.neutral_tau_s
+        k = 1.0 - math.exp(-dt / tau) if dt > 0 and tau > 0 else 0.0
+        k_align = 1.0 - math.exp(-dt / ALIGN_TAU_S)
+        out: dict[str, float] = {}
+        one_hand: dict[str, str] = {}
+        for dof, run in self._runs.items():
+            value = run.value(x)
+            position = run.model.mode == "position"
+            zone = settings.rest_zone * run.model.range
+            for hand, fb in self._fallbacks[dof].items():
+                fv = fb.value(x)
+                if not position:
+                    fb.follow_neutral(x, k)
+                if not math.isfinite(fv):
+                    continue
+                if math.isfinite(value):
+                    if position:  # keep the one-hand value on the two-hand one: no jump on a switch
+                        fb.offset += k_align * (fv - value)
+                elif dof not in one_hand:
+                    one_hand[dof] = hand
+                    out[dof] = fv
+                    if position:
+                        fb.follow_rest(fv, k, zone)
+            if dof in one_hand:
                 continue
-            out[dof] = float(m.velocity(xi[None, :], self._neutral[dof])[0])
-            if m.deadband is not None and dt > 0 and tau > 0:
-                # A resting hand creeps: while the deviation stays inside the neutral zone (twice the
-                # dead band) the neutral follows it slowly, so the drift never grows into motion.
-                dev = xi - self._neutral[dof]
-                if np.isfinite(dev).all() and (np.abs(dev) <= NEUTRAL_ZONE * m.deadband).all():
-                    self._neutral[dof] += (1.0 - math.exp(-dt / tau)) * dev
-        return out
+            out[dof] = value
+            if math.isfinite(value):
+                if position:
+                    run.follow_rest(value, k, zone)
+                else:
+                    run.follow_neutral(x, k)
+        return out, one_hand
 
     def tare(self, rest_frames: list[HandFrame] | Recording) -> bool:
         """Re-centre on the operator's pose while the swarm is at rest: from then on that pose
@@ -91,21 +154,19 @@ class ProfileMapper:
         pose = nanmedian(features(track)[:, self.columns])
         if not np.isfinite(pose).all():
             return False
-        for dof, m in self.models.items():
-            x = pose[self._pos[dof]]
-            if m.mode == "position":
-                self._offset[dof] = float(m.position(x[None, :])[0]) - m.rest
-            else:
-                self._neutral[dof] = x.copy()
+        for dof, run in self._runs.items():
+            run.tare(pose)
+            for fb in self._fallbacks[dof].values():
+                fb.tare(pose)
         return True
 
     def update(self, frame: HandFrame) -> DofOutput:
-        outs = self._step(frame.t_s, features(HandTrack.from_frames([frame]))[0, self.columns])
+        outs, one_hand = self._step(frame.t_s, features(HandTrack.from_frames([frame]))[0, self.columns])
         value: dict[str, float | None] = {d: None for d in DOFS}
         for d, v in outs.items():
             value[d] = None if not math.isfinite(v) else v
         tracked = all(value[d] is not None for d in self.models)
-        return DofOutput(frame.t_s, value, tracked)
+        return DofOutput(frame.t_s, value, tracked, one_hand)
 
     def command(self, out: DofOutput) -> DofCommand | None:
         """Normalised DoF command for :class:`LeaderCommander` (scaled by :meth:`leader_config`),
@@ -141,7 +202,7 @@ class ProfileMapper:
     def batch(self, rec: Recording) -> dict[str, np.ndarray]:
         """The mapping over a whole recording, frame by frame as it would run live."""
         X = features(rec.track)[:, self.columns]
-        rows = [self._step(float(t), x) for t, x in zip(rec.track.t_s, X, strict=True)]
+        rows = [self._step(float(t), x)[0] for t, x in zip(rec.track.t_s, X, strict=True)]
         return {d: np.array([r[d] for r in rows]) for d in self.models}
 
 

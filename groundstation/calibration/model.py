@@ -35,6 +35,9 @@ class DofModel:
     trusted: bool = True
     warnings: list[str] = field(default_factory=list)
     ranking: list[tuple[str, float]] = field(default_factory=list)
+    # A DoF mapped from both hands: the mapping from one hand alone (keyed by that hand), for the
+    # frames that lose the other. Same DoF, same mode.
+    fallback: dict[str, DofModel] = field(default_factory=dict)
 
     @property
     def base_features(self) -> list[str]:

@@ -11,7 +11,9 @@ in the variables' units), ``ridge`` (the BIC-chosen ridge parameter), ``lag_s`` 
 reaction lag found at calibration), ``rest``/``range``/``rate`` (the DoF's rest value, largest
 displacement and largest rate shown during calibration, which scale flight commands),
 ``trusted``, ``warnings``, ``quality`` (fit and held-out R^2, degrees of freedom, sample
-sizes) and ``ranking`` (the best-scoring candidates, for display).
+sizes), ``ranking`` (the best-scoring candidates, for display) and, for a DoF mapped from both
+hands, ``fallback``: per hand (``right``, ``left``) a mapping with the same keys from that hand's
+own variables, which runs the DoF in frames that lose the other hand.
 """
 
 from __future__ import annotations
@@ -31,7 +33,7 @@ import numpy as np
 import yaml
 
 from groundstation.calibration.model import DofModel
-from groundstation.hands.features import FEATURE_NAMES
+from groundstation.hands.features import FEATURE_NAMES, family
 
 FORMAT = "gs-profile"
 VERSION = 1
@@ -113,6 +115,8 @@ def _model_dict(m: DofModel) -> dict[str, Any]:
     if m.mode == "velocity":
         d["neutral"] = _floats(m.neutral, 6)
         d["deadband"] = _floats(m.deadband, 6) if m.deadband is not None else None
+    if m.fallback:
+        d["fallback"] = {h: _model_dict(f) for h, f in sorted(m.fallback.items())}
     return d
 
 
@@ -143,10 +147,10 @@ def _vec(v: Any, n: int, key: str, positive: bool = False) -> np.ndarray:
     return np.array([_num(x, key, positive) for x in v])
 
 
-def _parse_model(dof: str, d: Any) -> DofModel:
-    w = f"dofs.{dof}."
+def _parse_model(dof: str, d: Any, where: str | None = None) -> DofModel:
+    w = f"{where or f'dofs.{dof}'}."
     if not isinstance(d, dict):
-        raise _Bad(f"dofs.{dof}: expected a mapping")
+        raise _Bad(f"{w[:-1]}: expected a mapping")
     mode = _get(d, "mode", w)
     if mode not in ("position", "velocity"):
         raise _Bad(f"{w}mode: expected position or velocity, got {mode!r}")
@@ -178,6 +182,9 @@ def _parse_model(dof: str, d: Any) -> DofModel:
     if not isinstance(quality, dict):
         raise _Bad(f"{w}quality: expected a mapping")
     ranking = d.get("ranking", []) or []
+    fallback = {}
+    if where is None and d.get("fallback") is not None:
+        fallback = _parse_fallback(dof, mode, d["fallback"], f"{w}fallback")
     return DofModel(
         dof=dof, mode=mode, features=feats,
         weights=_vec(_get(d, "weights", w), k, f"{w}weights"),
@@ -194,7 +201,27 @@ def _parse_model(dof: str, d: Any) -> DofModel:
         hands=_hands(d.get("hands"), f"{w}hands"),
         trusted=trusted, warnings=[str(x) for x in d.get("warnings", []) or []],
         ranking=[(str(r[0]), float(r[1])) for r in ranking if isinstance(r, list) and len(r) == 2],
+        fallback=fallback,
     )  # fmt: skip
+
+
+def _parse_fallback(dof: str, mode: str, v: Any, key: str) -> dict[str, DofModel]:
+    """A DoF's one-hand fallbacks: per hand, a trusted mapping of the DoF's mode from that hand's
+    own variables."""
+    if not isinstance(v, dict) or not set(v) <= {"right", "left"}:
+        raise _Bad(f"{key}: expected a mapping of right and/or left to a DoF mapping")
+    out = {}
+    for hand, d in v.items():
+        m = _parse_model(dof, d, f"{key}.{hand}")
+        if m.mode != mode:
+            raise _Bad(f"{key}.{hand}.mode: expected {mode} (the DoF's mode), got {m.mode}")
+        if not m.trusted or not m.features:
+            raise _Bad(f"{key}.{hand}: expected a trusted mapping with features")
+        other = [f for f in m.features if family(f)[0] != hand]
+        if other:
+            raise _Bad(f"{key}.{hand}.features: {other[0]!r} is not a {hand}-hand variable")
+        out[str(hand)] = m
+    return out
 
 
 def _hands(v: Any, key: str) -> list[str]:

@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+import copy
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from groundstation.calibration.fit import fit
-from groundstation.calibration.mapping import ProfileMapper
+from groundstation.calibration.mapping import ProfileMapper, evaluate
 from groundstation.calibration.profile import FilterSettings, Profile
 from groundstation.calibration.schedule import Schedule
 from groundstation.hands.filter import OneEuro
 from groundstation.hands.frame import HandFrame
+from groundstation.hands.recording import Recording
 from groundstation.hands.sources.synthetic import SyntheticOperator, preset, record_session
 
 
@@ -87,6 +89,90 @@ def test_a_position_dof_whose_hand_is_lost_holds_its_value_instead_of_returning_
     assert held is not None and held.x == pytest.approx(0.5, abs=0.1)  # 1 m of a 2 m range
     lost = mapper.command(mapper.update(HandFrame(0.2, None, frames[2].left)))
     assert lost is not None and lost.x == held.x  # the right hand is lost: x holds, z still flies
+
+
+def _lose(rec: Recording, hand: str, t0: float, t1: float) -> Recording:
+    """``rec`` with ``hand`` untracked from ``t0`` to ``t1`` (the tracker lost it)."""
+    out = copy.deepcopy(rec)
+    t = out.track.t_s
+    out.track.present[hand][(t >= t0) & (t < t1)] = False
+    return out
+
+
+def _without_fallbacks(profile: Profile) -> Profile:
+    return Profile(profile.name, {d: replace(m, fallback={}) for d, m in profile.dofs.items()}, filter=profile.filter)
+
+
+def test_a_two_hand_velocity_dof_flies_on_the_other_hand_while_one_is_lost():
+    subject = preset("rotation-velocity").with_(dropout_per_s=0.0)
+    profile = Profile("r", fit(record_session(subject, Schedule(), seed=4)))
+    y = profile.dofs["y"]
+    assert y.features == ["int:both.palm.pitch"] and y.mode == "velocity"
+    assert {h: f.features for h, f in y.fallback.items()} == {
+        "left": ["int:left.palm.pitch"],
+        "right": ["int:right.palm.pitch"],
+    }
+    assert all(f.mode == "velocity" and f.hands == [h] and f.quality["r2_cv"] >= 0.8 for h, f in y.fallback.items())
+    schedule = Schedule(("forward", "back"))
+    forward = schedule.maneuvers[0]
+    # The left hand is lost for the whole move out (rest_s 1 s + move_s 3.5 s): the fastest part.
+    rec = _lose(record_session(subject, schedule, seed=5), "left", forward.start_s + 1.0, forward.start_s + 4.5)
+    both = record_session(subject, schedule, seed=5)
+    rec = _lose(both, "left", forward.start_s + 1.0, forward.start_s + 4.5)
+    t = rec.track.t_s
+    lost = (t >= forward.start_s + 1.0) & (t < forward.start_s + 4.5)
+    mapper = ProfileMapper(profile)
+    outs = [mapper.update(rec.track.frame(i)) for i in range(len(t))]
+    assert all(outs[i].one_hand == {d: "right" for d in "xyzs"} and outs[i].tracked for i in np.nonzero(lost)[0])
+    assert all(o.one_hand == {} for o, k in zip(outs, lost, strict=True) if not k and o.t_s > forward.start_s + 5.0)
+    # The right hand alone gives the rate both hands give on the same frames.
+    rate = np.array([o.value["y"] for o in outs], dtype=float)
+    two = ProfileMapper(profile)
+    two_hand = np.array([two.update(both.track.frame(i)).value["y"] for i in range(len(t))], dtype=float)
+    gain = float(np.sum(rate[lost] * two_hand[lost]) / np.sum(two_hand[lost] ** 2))
+    assert 0.95 <= gain <= 1.05 and np.corrcoef(rate[lost], two_hand[lost])[0, 1] > 0.98, gain
+    # Without the fallback the same frames hold y, and the maneuver's open-loop position misses the move.
+    held = ProfileMapper(_without_fallbacks(profile))
+    assert all(
+        held.update(rec.track.frame(i)).value["y"] is None for i in np.nonzero(lost)[0][:: max(1, lost.sum() // 20)]
+    )
+    scores = evaluate(profile, rec)["y"]["r2"], evaluate(_without_fallbacks(profile), rec)["y"]["r2"]
+    assert scores[0] >= 0.95 and scores[1] < 0.5, scores
+
+
+def test_a_two_hand_position_dof_switches_to_one_hand_without_a_jump():
+    subject = preset("two-hand-position").with_(dropout_per_s=0.0)
+    profile = Profile("p", fit(record_session(subject, Schedule(), seed=6)))
+    y = profile.dofs["y"]
+    assert y.features[0] == "both.palm.z" and set(y.fallback) == {"right", "left"}
+    # x has none: one palm's x cannot tell "move right" from "spread" (the palms part along x).
+    assert profile.dofs["x"].features[0] == "both.palm.x" and profile.dofs["x"].fallback == {}
+    schedule = Schedule(("forward", "back"))
+    forward = schedule.maneuvers[0]
+    # Lost from halfway through the move out to the end of the hold (rest 1 s, move 3.5 s, hold 1.5 s).
+    t0, t1 = forward.start_s + 2.75, forward.start_s + 6.0
+    both = record_session(subject, schedule, seed=7)
+    # Today the left hand is held 15 mm further out along the sensor's z than at calibration: the
+    # palms' midpoint moves 7.5 mm, the left palm 15 mm, so at 80 mm per m the left hand alone
+    # reads y 0.09 m off what both hands give.
+    both.track.palm_mm["left"][:, 2] += 15.0
+    both.track.tips_mm["left"][:, :, 2] += 15.0
+    rec = _lose(both, "right", t0, t1)
+    t = rec.track.t_s
+    mapper = ProfileMapper(profile)
+    outs = [mapper.update(rec.track.frame(i)) for i in range(len(t))]
+    value = np.array([o.value["y"] for o in outs], dtype=float)
+    assert np.isfinite(value).all()
+    assert all(o.one_hand.get("y") == "left" for o in outs if t0 <= o.t_s < t1)
+    step = np.abs(np.diff(value))
+    switch = [int(np.searchsorted(t, t0)) - 1, int(np.searchsorted(t, t1)) - 1]
+    ordinary = float(np.percentile(step[(t[1:] > forward.start_s + 1.0) & (t[1:] < t1)], 99))
+    assert all(step[k] <= max(ordinary, 0.01 * y.range) for k in switch), (step[switch], ordinary)
+    # Meanwhile the left hand alone follows what both hands give on the same frames.
+    two = ProfileMapper(profile)
+    two_hand = np.array([two.update(both.track.frame(i)).value["y"] for i in range(len(t))], dtype=float)
+    inside = (t >= t0) & (t < t1)
+    assert float(np.max(np.abs(value[inside] - two_hand[inside]))) < 0.05 * y.range
 
 
 def test_tare_recentres_on_the_operators_pose(common_profile: Profile):

@@ -30,6 +30,13 @@ def test_round_trip(tmp_path: Path, models):
         assert np.allclose(a.weights, b.weights, atol=1e-8) and np.allclose(a.std, b.std, atol=1e-8)
         if a.mode == "velocity":
             assert np.allclose(a.neutral, b.neutral, atol=1e-5) and np.allclose(a.deadband, b.deadband, atol=1e-5)
+        assert set(a.fallback) == set(b.fallback)
+        for h, f in a.fallback.items():
+            g = b.fallback[h]
+            assert (f.mode, f.features, f.hands) == (g.mode, g.features, g.hands) and g.fallback == {}
+            assert np.allclose(f.weights, g.weights, atol=1e-8) and f.intercept == pytest.approx(g.intercept)
+    # The gap between the palms, right hand weighted: the right hand alone can carry it.
+    assert list(back.dofs["s"].fallback) == ["right"]
     assert {m.mode for m in back.dofs.values()} == {"position", "velocity"}
     assert [p.name for p in tmp_path.iterdir()] == ["alice.yaml"]  # no temporary file left
     assert path.stat().st_mode & 0o644 == 0o644
@@ -72,6 +79,15 @@ BAD = [
     ("hands", "dofs.x.hands", ["middle"], "dofs.x.hands"),
     ("filter", "filter.min_cutoff_hz", -1, "filter.min_cutoff_hz: expected a positive number"),
     ("extra dof", "dofs.w", {}, "dofs.w: unknown DoF"),
+    ("fallback hand", "dofs.s.fallback", {"thumb": {}}, "dofs.s.fallback: expected a mapping of right and/or left"),
+    (
+        "fallback mode",
+        "dofs.s.fallback.right.mode",
+        "velocity",
+        "dofs.s.fallback.right.features: 'right.palm.x' in a velocity DoF",
+    ),
+    ("fallback other hand", "dofs.s.fallback.right.features", ["left.palm.x", "left.palm.z"], "not a right-hand"),
+    ("fallback weights", "dofs.s.fallback.right.weights", [1.0], "dofs.s.fallback.right.weights: expected a list"),
 ]
 
 
