@@ -24,8 +24,9 @@ deviation is measured by ``tools/calibration_study.py``; the README has the tabl
 4. Selection runs per family (palm position, palm rotation, fingers; any hand, plus the
    two-hand variables) and per mode. It first decides which hands take part (a hand whose best
    variable alone predicts held-out maneuvers), then greedily adds their variables while
-   held-out R^2 improves; the best family/mode wins, preferring position control and fewer
-   variables on a near tie.
+   held-out R^2 improves (by 0.02, or by a fifth of the error left when that is less: a small
+   correction such as one cancelling cross-talk between axes counts once the fit is good); the
+   best family/mode wins, preferring position control and fewer variables on a near tie.
 5. BIC uses an effective sample size n (1 - rho) / (1 + rho), rho the lag-1 autocorrelation of
    the residuals, since neighbouring samples of a slow hand motion are far from independent.
 6. Velocity control gets a dead band: deviations from the neutral pose smaller than 10% of the
@@ -66,6 +67,7 @@ GRID_HZ = 30.0
 LAGS_S = np.arange(0.0, 0.8001, 1 / GRID_HZ)
 MAX_FEATURES = 4
 MIN_GAIN_R2 = 0.02
+MIN_GAIN_SHARE = 0.2  # ... or a fifth of the held-out error that is left, when that is less
 TIE_R2 = 0.01
 TRUST_R2 = 0.6
 FALLBACK_R2 = 0.8
@@ -244,7 +246,7 @@ class _CvGroup:
             if not trials:
                 break
             score, c = max(trials)
-            if score < best + MIN_GAIN_R2:
+            if score < best + min(MIN_GAIN_R2, MIN_GAIN_SHARE * (1.0 - best)):
                 break
             chosen.append(c)
             best = score
