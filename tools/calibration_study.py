@@ -2,7 +2,13 @@
 
 Per method: the share of DoFs with the right mode and the right feature family, and the
 held-out R^2 (a second recording of each subject with another seed and maneuver order).
-Run: ``python tools/calibration_study.py [--seed 1] [--detail] [--json FILE]``.
+Run: ``python tools/calibration_study.py [--seed 1] [--detail] [--explain] [--json FILE]``.
+
+``--explain`` takes each default-method DoF below R^2 0.85 apart: the same operator calibrated
+with every maneuver repeated exactly at their typical amplitude (all other nuisances and random
+draws the same) is scored on the same held-out session. When that reaches 0.85, the shortfall
+came from the calibration session's repetitions differing from the operator's typical motion;
+when it does not, from the held-out session (for example a lost hand, which holds the DoF).
 """
 
 from __future__ import annotations
@@ -15,7 +21,7 @@ from dataclasses import asdict, fields, replace
 import numpy as np
 
 from groundstation.calibration.fit import Options
-from groundstation.calibration.study import run, summary
+from groundstation.calibration.study import explain, run, summary
 from groundstation.hands.sources.synthetic import Subject, battery
 
 
@@ -29,6 +35,9 @@ def main() -> None:
     ap.add_argument("--detail", action="store_true", help="one line per subject and DoF")
     ap.add_argument("--json", help="write every score as JSON here")
     ap.add_argument("--ablations", action="store_true", help="the default method with each deviation switched off")
+    ap.add_argument(
+        "--explain", action="store_true", help="each default-method DoF below R² 0.85, against an exact calibration"
+    )
     args = ap.parse_args()
     subjects = battery()
     if args.ablations:
@@ -51,6 +60,17 @@ def main() -> None:
         s = summary(scores, method)
         print(f"{method:8s} {s['mode_ok']:8.0%} {s['family_ok']:10.0%} {s['both_ok']:8.0%} {_r2(s['r2_median']):>10s} "
               f"{_r2(s['r2_min']):>7s} {s['r2_ge_085']:9.0%} {float(np.median(times[method])):15.2f}")  # fmt: skip
+    if args.explain:
+        by_name = {sub.name: sub for sub in subjects}
+        low = [s for s in scores if s.method == "default" and not s.r2_heldout >= 0.85]
+        print(f"\ndefault-method DoFs below R² 0.85: {len(low)}")
+        for s in low:
+            e = explain(by_name[s.subject], s.dof, args.seed)
+            print(
+                f"  {e.subject:24s} {e.dof}  R² {_r2(e.r2_heldout)}  exact-repetition calibration "
+                f"{_r2(e.r2_exact_calibration)}  output x{e.scale:.2f} of the target  "
+                f"no value in {e.untracked:4.0%} of its maneuvers' frames"
+            )
     if args.json:
         rows = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(s).items()}
                 for s in scores]  # fmt: skip

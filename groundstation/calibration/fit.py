@@ -24,9 +24,8 @@ deviation is measured by ``tools/calibration_study.py``; the README has the tabl
 4. Selection runs per family (palm position, palm rotation, fingers; any hand, plus the
    two-hand variables) and per mode. It first decides which hands take part (a hand whose best
    variable alone predicts held-out maneuvers), then greedily adds their variables while
-   held-out R^2 improves (by 0.02, or by a fifth of the error left when that is less: a small
-   correction such as one cancelling cross-talk between axes counts once the fit is good); the
-   best family/mode wins, preferring position control and fewer variables on a near tie.
+   held-out R^2 improves by at least ``MIN_GAIN_R2``; the best family/mode wins, preferring
+   position control and fewer variables on a near tie.
 5. BIC uses an effective sample size n (1 - rho) / (1 + rho), rho the lag-1 autocorrelation of
    the residuals, since neighbouring samples of a slow hand motion are far from independent.
 6. Velocity control gets a dead band: deviations from the neutral pose smaller than 10% of the
@@ -67,7 +66,6 @@ GRID_HZ = 30.0
 LAGS_S = np.arange(0.0, 0.8001, 1 / GRID_HZ)
 MAX_FEATURES = 4
 MIN_GAIN_R2 = 0.02
-MIN_GAIN_SHARE = 0.2  # ... or a fifth of the held-out error that is left, when that is less
 TIE_R2 = 0.01
 TRUST_R2 = 0.6
 FALLBACK_R2 = 0.8
@@ -123,8 +121,20 @@ def _dof_stats(ds: Dataset, j: int, dof: str) -> tuple[float, float, float]:
 # ----------------------------------------------------------------------------- paper
 
 
+def _hands_lost(ds: Dataset) -> dict[str, DofModel] | None:
+    """Every DoF untrusted when no variable is tracked in enough of the maneuver frames."""
+    if (np.isnan(ds.X).mean(axis=0) <= MAX_MISSING).any():
+        return None
+    why = (f"no hand variable was tracked in {1 - MAX_MISSING:.0%} of the maneuver frames: "
+           "repeat the session with the hands in the sensor's view")  # fmt: skip
+    return {dof: _untrusted(dof, *_dof_stats(ds, DOF_INDEX[dof], dof), why) for dof in DOFS}
+
+
 def fit_paper(rec: Recording) -> dict[str, DofModel]:
     ds = build(rec)
+    lost = _hands_lost(ds)
+    if lost is not None:
+        return lost
     C = np.hstack([ds.X, ds.integrals(neutral=np.zeros(len(FEATURE_NAMES)))])
     names = FEATURE_NAMES + INT_NAMES
     usable = np.nonzero(np.isnan(C).mean(axis=0) <= MAX_MISSING)[0]
@@ -246,7 +256,7 @@ class _CvGroup:
             if not trials:
                 break
             score, c = max(trials)
-            if score < best + min(MIN_GAIN_R2, MIN_GAIN_SHARE * (1.0 - best)):
+            if score < best + MIN_GAIN_R2:
                 break
             chosen.append(c)
             best = score
@@ -382,6 +392,9 @@ def _final(f: _Fixed, cols: list[int], cv: float, hands: frozenset[str], extra: 
 def fit_default(rec: Recording, options: Options | None = None) -> dict[str, DofModel]:
     opt = options or Options()
     ds = build(rec, GRID_HZ if opt.grid else None)
+    lost = _hands_lost(ds)
+    if lost is not None:
+        return lost
     zero = None if opt.start_pose_integrals else np.zeros(len(FEATURE_NAMES))
     deadband = None
     if opt.deadband and opt.start_pose_integrals:
@@ -423,6 +436,9 @@ def fit_default(rec: Recording, options: Options | None = None) -> dict[str, Dof
                     hands = frozenset(h for k in chosen for h in _hands_of(hand_of[k]))
                 single += [(sc, names[c]) for sc, c in zip(singles, cols, strict=True)]
                 results.append((score, velocity, [cols[k] for k in chosen], hands))
+        if not results:
+            models[dof] = _untrusted(dof, rest, rng, rate, "too few frames with the hands tracked")
+            continue
         best = max(r[0] for r in results)
         near = [r for r in results if r[0] >= best - TIE_R2]
         score, velocity, chosen_cols, hands = min(near, key=lambda r: (r[1], len(r[2]), -r[0]))

@@ -18,7 +18,7 @@ import numpy as np
 
 from groundstation.calibration.cli import REPEAT_UNTRUSTED
 from groundstation.calibration.fit import Options, fit
-from groundstation.calibration.mapping import evaluate
+from groundstation.calibration.mapping import ProfileMapper, evaluate, predict_positions
 from groundstation.calibration.model import DofModel
 from groundstation.calibration.profile import FilterSettings, Profile
 from groundstation.calibration.schedule import DEFAULT_ORDER, Schedule
@@ -88,8 +88,7 @@ def calibrate(subject: Subject, method: str, seed: int = 1, options: Options | N
 def score_subject(subject: Subject, method: str, seed: int = 1,
                   options: Options | None = None) -> tuple[list[DofScore], float]:  # fmt: skip
     models, _, fit_s = calibrate(subject, method, seed, options)
-    order = tuple(np.random.default_rng(seed + 1000).permutation(DEFAULT_ORDER))
-    held = record_session(subject, Schedule(order), seed + 1)
+    held = held_out(subject, seed)
     opt = options or Options()
     base = FilterSettings.for_method(method)
     filt = replace(base, neutral_tau_s=base.neutral_tau_s if opt.neutral_tracking else 0.0,
@@ -103,6 +102,52 @@ def score_subject(subject: Subject, method: str, seed: int = 1,
                             float(ev[dof]["r2"]), f"{m.mode[0].upper()} {_fam_text(pf)}",
                             f"{st.mode[0].upper()} {_fam_text(st.family)}"))  # fmt: skip
     return out, fit_s
+
+
+def held_out(subject: Subject, seed: int = 1) -> Recording:
+    """The second session a subject's calibration is scored on: another seed, another order."""
+    order = tuple(np.random.default_rng(seed + 1000).permutation(DEFAULT_ORDER))
+    return record_session(subject, Schedule(order), seed + 1)
+
+
+@dataclass(frozen=True)
+class Shortfall:
+    """Where a DoF's held-out R^2 comes from: the same operator calibrated with each maneuver
+    repeated exactly at their typical amplitude (``repeat_spread`` 0, every other nuisance and
+    random draw the same) scored on the same held-out session, the output's scale against the
+    target (least squares, 1 = right), and the share of the DoF's maneuver frames in the
+    held-out session where the mapping had no value (its hands lost: the DoF holds)."""
+
+    subject: str
+    dof: str
+    r2_heldout: float
+    r2_exact_calibration: float
+    scale: float
+    untracked: float
+
+
+def explain(subject: Subject, dof: str, seed: int = 1) -> Shortfall:
+    held = held_out(subject, seed)
+    models, _, _ = calibrate(subject, "default", seed)
+    exact, _, _ = calibrate(subject.with_(repeat_spread=0.0), "default", seed)
+    profile = Profile("study", models)
+    r2_exact = float(evaluate(Profile("exact", exact), held)[dof]["r2"])
+    j = DOFS.index(dof)
+    m = models[dof]
+    t = held.track.t_s
+    target = np.interp(t - m.lag_s, t, held.target[:, j]) - m.rest
+    inside = np.zeros(len(t), dtype=bool)
+    own = np.zeros(len(t), dtype=bool)
+    for man in held.maneuvers:
+        rows = (t >= man.start_s) & (t < man.end_s)
+        inside |= rows
+        own |= rows & (man.dof == dof)
+    out = predict_positions(profile, held)[inside, j] - m.rest
+    scale = float(out @ out / (out @ target[inside])) if float(out @ target[inside]) != 0 else float("nan")
+    values = ProfileMapper(profile).batch(held).get(dof)
+    untracked = float(np.mean(~np.isfinite(values[own]))) if values is not None and own.any() else 1.0
+    r2_held = float(evaluate(profile, held)[dof]["r2"])
+    return Shortfall(subject.name, dof, r2_held, r2_exact, scale, untracked)
 
 
 def run(subjects: list[Subject] | None = None, methods: tuple[str, ...] = ("default", "paper"),

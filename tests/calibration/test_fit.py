@@ -7,7 +7,7 @@ import pytest
 from sklearn.linear_model import Ridge
 
 from groundstation.calibration.dataset import build
-from groundstation.calibration.fit import GRID_HZ, MIN_GAIN_R2, _CvGroup, estimate_lag, fit, select_tau
+from groundstation.calibration.fit import GRID_HZ, estimate_lag, fit, select_tau
 from groundstation.calibration.mapping import ProfileMapper, evaluate, predict_positions
 from groundstation.calibration.model import ridge_bic
 from groundstation.calibration.profile import Profile
@@ -71,22 +71,6 @@ def test_both_palms_carry_a_dof_that_each_hand_alone_mixes_with_the_spread():
     assert all(left[d].hands == ["left"] for d in "xyzs"), {d: left[d].features for d in "xyzs"}
 
 
-def test_greedy_selection_adds_a_variable_that_removes_most_of_the_error_left():
-    # y = z0 + 0.12 z1 + noise: z0 alone leaves R^2 0.985; z1 (a cross-talk correction, say)
-    # takes it to 0.999. That gain is under MIN_GAIN_R2 but removes most of the error left, so
-    # it is taken; z2, unrelated, is not.
-    rng = np.random.default_rng(0)
-    n = 2000
-    Z = rng.normal(size=(n, 3))
-    y = Z[:, 0] + 0.12 * Z[:, 1] + rng.normal(scale=0.03, size=n)
-    folds = np.repeat(np.arange(8), n // 8)
-    group = _CvGroup(Z, y, folds)
-    assert group.score([0]) == pytest.approx(0.985, abs=0.003)
-    assert group.score([0, 1]) - group.score([0]) < MIN_GAIN_R2
-    chosen, score = group.greedy([0, 1, 2])
-    assert chosen == [0, 1] and score > 0.998
-
-
 def test_the_lag_of_the_operator_is_found():
     for lag in (0.15, 0.45):
         subject = preset("common").with_(lag_s=lag)
@@ -116,6 +100,14 @@ def test_a_dof_nobody_controls_is_reported_untrusted_not_fitted_silently():
     # An untrusted DoF commands nothing at runtime.
     mapper = ProfileMapper(Profile("t", models))
     assert "s" not in mapper.models
+
+
+@pytest.mark.parametrize("method", ["default", "paper"])
+def test_hands_lost_half_the_time_make_every_dof_untrusted_not_a_crash(method: str):
+    subject = preset("common").with_(dropout_per_s=2.0, dropout_s=0.4)  # about half the frames
+    models = fit(record_session(subject, Schedule(), seed=6), method)
+    assert all(not m.trusted and "no hand variable was tracked in 80%" in m.warnings[0] for m in models.values())
+    assert ProfileMapper(Profile("t", models)).models == {}
 
 
 def test_a_schedule_without_some_dofs_fits_the_rest():
