@@ -56,6 +56,7 @@ class _Run:
         self.pos = [columns.index(FEATURE_INDEX[f]) for f in model.base_features]
         self.offset = 0.0
         self.neutral = model.neutral.copy()
+        self.armed = True  # a fallback left out of the latest tare (its hand unseen) stays off
 
     def value(self, x: np.ndarray) -> float:
         """The DoF's value (position) or rate (velocity); NaN when a variable is untracked."""
@@ -124,7 +125,7 @@ class ProfileMapper:
                 fv = fb.value(x)
                 if not position:
                     fb.follow_neutral(x, k)
-                if not math.isfinite(fv):
+                if not fb.armed or not math.isfinite(fv):
                     continue
                 if math.isfinite(value):
                     if position:  # keep the one-hand value on the two-hand one: no jump on a switch
@@ -147,17 +148,21 @@ class ProfileMapper:
     def tare(self, rest_frames: list[HandFrame] | Recording) -> bool:
         """Re-centre on the operator's pose while the swarm is at rest: from then on that pose
         means "rest" (position DoFs) and "no motion" (velocity DoFs). Returns False, changing
-        nothing, when the frames do not track every variable the profile uses."""
+        nothing, when the frames do not track every variable the DoF mappings use. A one-hand
+        fallback whose hand the frames do not show is switched off until a tare that shows it:
+        it would fly from a pose it was never re-centred on."""
         track = rest_frames.track if isinstance(rest_frames, Recording) else HandTrack.from_frames(rest_frames)
         if len(track) == 0:
             return False
         pose = nanmedian(features(track)[:, self.columns])
-        if not np.isfinite(pose).all():
+        if not all(np.isfinite(pose[run.pos]).all() for run in self._runs.values()):
             return False
         for dof, run in self._runs.items():
             run.tare(pose)
             for fb in self._fallbacks[dof].values():
-                fb.tare(pose)
+                fb.armed = bool(np.isfinite(pose[fb.pos]).all())
+                if fb.armed:
+                    fb.tare(pose)
         return True
 
     def update(self, frame: HandFrame) -> DofOutput:

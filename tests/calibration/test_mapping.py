@@ -175,6 +175,24 @@ def test_a_two_hand_position_dof_switches_to_one_hand_without_a_jump():
     assert float(np.max(np.abs(value[inside] - two_hand[inside]))) < 0.05 * y.range
 
 
+def test_a_fallback_whose_hand_the_tare_did_not_see_stays_off():
+    subject = preset("rotation-velocity").with_(dropout_per_s=0.0)
+    fitted = fit(record_session(subject, Schedule(), seed=4))
+    # Every DoF mapped from the right hand alone, with a left-hand fallback.
+    right = {d: replace(m.fallback["right"], fallback={"left": m.fallback["left"]}) for d, m in fitted.items()}
+    profile = Profile("r", right)
+    frames = _rest_frames("rotation-velocity")
+    only_right = [HandFrame(f.t_s, f.right, None) for f in frames]
+    only_left = [HandFrame(f.t_s + 1.0, None, f.left) for f in frames]
+    mapper = ProfileMapper(profile)
+    assert mapper.tare(only_right)  # what the mappings need is in view
+    assert all(mapper.update(f).value[d] is None for f in only_left[:5] for d in "xyzs")
+    assert mapper.tare(frames)  # both hands: the fallbacks are re-centred and fly
+    out = mapper.update(only_left[0])
+    assert out.one_hand == {d: "left" for d in "xyzs"} and all(out.value[d] is not None for d in "xyzs")
+    assert not mapper.tare(only_left)  # the mappings' own hand unseen: nothing changes
+
+
 def test_tare_recentres_on_the_operators_pose(common_profile: Profile):
     raised = _rest_frames(shift_mm=40.0)  # the operator rests their hand 4 cm higher today
     mapper = ProfileMapper(common_profile, smooth=False)

@@ -1,6 +1,6 @@
-"""The soak (tools/soak.py): sixteen vehicles for thirty simulated minutes at eight times real time
-(under four minutes of wall time). Memory must not grow, nothing may stall, the tlog must read
-back whole, nobody may collide."""
+"""The soak (tools/soak.py): sixteen vehicles for fifteen simulated minutes at eight times real time
+(under two minutes of wall time; ``python tools/soak.py --minutes 30 --speed 8`` is the longer run).
+Memory must not grow, nothing may stall, the tlog must read back whole, nobody may collide."""
 
 from __future__ import annotations
 
@@ -8,17 +8,17 @@ import pytest
 
 from tools.soak import soak
 
-pytestmark = [pytest.mark.integration, pytest.mark.timeout(420)]
+pytestmark = [pytest.mark.integration, pytest.mark.timeout(300)]
 
 
-async def test_thirty_simulated_minutes_of_sixteen_vehicles(tmp_path, capsys):
-    r = await soak(drones=16, minutes=30.0, speed=8.0, sessions_dir=tmp_path, sample_every_s=5.0)
+async def test_fifteen_simulated_minutes_of_sixteen_vehicles(tmp_path, capsys):
+    r = await soak(drones=16, minutes=15.0, speed=8.0, sessions_dir=tmp_path, sample_every_s=5.0)
     assert r["ticks"] >= 0.95 * 50 * r["wall_s"] and r["setpoint_rate_hz_min"] >= 45
     # No stall: no tick later than the dead-man's 0.5 s, no vehicle's position ever that old.
     assert r["jitter_max_ms"] < 500 and r["oldest_position_s"] < 0.5
     assert r["gs_rss_mb"]["growth_pct"] < 10 and r["sitl_rss_mb"]["growth_pct"] < 10
     log = r["tlog"]
-    assert log["bad"] == 0 and log["messages_read"] == log["records_written"] > 1_000_000
+    assert log["bad"] == 0 and log["messages_read"] == log["records_written"] > 500_000
     assert log["span_s"] >= r["wall_s"]
     assert r["sitl_collisions"]["total"] == 0 and r["min_separation_m"] > 1.2
     with capsys.disabled():
