@@ -16,7 +16,7 @@ Switching to hands from another source is an engage.
 
 from __future__ import annotations
 
-from groundstation.calibration.mapping import ProfileMapper
+from groundstation.calibration.mapping import DofOutput, ProfileMapper
 from groundstation.hands.clutch import Clutch
 from groundstation.hands.frame import HandFrame
 from groundstation.hands.sources.base import HandSource
@@ -34,6 +34,7 @@ class HandPilot:
         self._command: DofCommand | None = None
         self._rereference = False
         self.engages = 0
+        self.output: DofOutput | None = None  # the newest frame's mapping (which DoFs run on one hand)
         source.listeners.append(self._on_sample)
 
     def _on_sample(self, sample: object) -> None:
@@ -48,6 +49,7 @@ class HandPilot:
                 self._rereference = True
                 self.engages += 1
         out = self.mapper.update(sample)
+        self.output = out
         cmd = self.mapper.command(out)
         if cmd is not None and not engaged:
             # Let go of on a hand still in view: hold the reference where the hand left it.

@@ -280,6 +280,9 @@ class FlightSession:
         if self.source == "hands" and self.hand_source is not None:
             h = self.hand_source.health()
             tracking = f"{' '.join(h.tracked) or 'no hands'} {h.rate_hz:3.0f} Hz"
+            out = self.hands.output if self.hands is not None else None
+            if out is not None and out.one_hand:
+                tracking += f" · {' '.join(sorted(out.one_hand))} on one hand"
             conf = h.confidence
             clutch = "engaged" if self.hands is not None and self.hands.clutch.engaged else "released"
         elif self.source == "keyboard":
