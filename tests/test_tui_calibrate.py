@@ -17,7 +17,7 @@ from groundstation.calibration.schedule import Schedule
 from groundstation.calibration.session import SyntheticSource
 from groundstation.hands.recording import read_recording
 from groundstation.hands.sources.synthetic import preset
-from groundstation.tui.calibrate import CalibrationApp, formation, view_bounds
+from groundstation.tui.calibrate import CalibrationApp, formation, result_row, view_bounds
 
 ORDER = ("right", "left", "up", "down", "forward", "back", "expand", "contract")
 
@@ -158,3 +158,14 @@ async def test_every_part_fits_at_both_terminal_sizes(tmp_path, size):
             region = app.screen.query_one(f"#{name}").region
             assert region.height > 0 and region.right <= size[0] and region.bottom <= size[1], name
         await asyncio.sleep(0)
+
+
+def test_a_result_row_says_which_hands_can_fly_a_dof_alone():
+    from groundstation.calibration.fit import fit
+    from groundstation.hands.sources.synthetic import record_session
+
+    models = fit(record_session(preset("rotation-velocity").with_(dropout_per_s=0.0), Schedule(), seed=4))
+    row = result_row("y", models["y"])
+    assert row[:2] == ("y forward", "velocity") and row[4] == "ok (1 hand: L R)" and row[5] == "int:both.palm.pitch"
+    one = fit(record_session(preset("common"), Schedule(), seed=1))
+    assert result_row("x", one["x"])[4] == "ok"  # a one-handed operator: nothing to fall back on

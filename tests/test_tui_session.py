@@ -12,7 +12,7 @@ import numpy as np
 
 from groundstation.clock import WallClock
 from groundstation.link.fleet import Outcome
-from groundstation.tui.session import FlightSession
+from groundstation.tui.session import FlightSession, tracking_text
 
 
 class ScriptedFleet:
@@ -145,3 +145,9 @@ async def test_a_control_loop_that_dies_is_reported():
     await asyncio.sleep(0.2)
     assert any("CONTROL LOOP STOPPED" in t and "socket closed" in t for t in _texts(s))
     await s.stop()
+
+
+def test_the_hand_line_names_the_dofs_flying_on_one_hand():
+    assert tracking_text(("right", "left"), 60.0, {}) == "right left  60 Hz"
+    assert tracking_text(("left",), 59.6, {"y": "left", "x": "left"}) == "left  60 Hz · x y on one hand"
+    assert tracking_text((), 0.0, {}) == "no hands   0 Hz"

@@ -177,11 +177,18 @@ class ResultTable(DataTable[str]):
     def show_models(self, models: dict[str, DofModel]) -> None:
         self.clear()
         for d in DOFS:
-            m = models[d]
-            q = m.quality.get("r2_cv", m.quality.get("r2_fit", math.nan))
-            status = "ok" if m.trusted else "UNTRUSTED"
-            feats = ", ".join(m.features[:3]) + (" …" if len(m.features) > 3 else "") if m.features else "-"
-            self.add_row(DOF_NAMES[d], m.mode, f"{q:5.2f}", f"{m.lag_s:4.2f}", status, feats, key=d)
+            self.add_row(*result_row(d, models[d]), key=d)
+
+
+def result_row(dof: str, m: DofModel) -> tuple[str, ...]:
+    """One DoF's row of the results: name, mode, cross-validated R², lag, status (with the hands
+    that can fly it alone when the other is lost), the first three features."""
+    q = m.quality.get("r2_cv", m.quality.get("r2_fit", math.nan))
+    status = "ok" if m.trusted else "UNTRUSTED"
+    if m.trusted and m.fallback:
+        status += f" (1 hand: {' '.join(h[0].upper() for h in sorted(m.fallback))})"
+    feats = ", ".join(m.features[:3]) + (" …" if len(m.features) > 3 else "") if m.features else "-"
+    return DOF_NAMES[dof], m.mode, f"{q:5.2f}", f"{m.lag_s:4.2f}", status, feats
 
 
 class TracePlot(Panel):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import collections
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -38,6 +39,13 @@ def _percent(fraction: float | None) -> float | None:
 
 def _pct(values: list[float], q: float) -> float:
     return float(np.percentile(values[-500:], q)) * 1000 if values else 0.0
+
+
+def tracking_text(tracked: Sequence[str], rate_hz: float, one_hand: Mapping[str, str]) -> str:
+    """The flight view's hand line: the hands in view, the input's rate, and the DoFs flying on
+    one hand's fallback mapping because the other hand is lost."""
+    text = f"{' '.join(tracked) or 'no hands'} {rate_hz:3.0f} Hz"
+    return text + (f" · {' '.join(sorted(one_hand))} on one hand" if one_hand else "")
 
 
 class FlightSession:
@@ -279,10 +287,8 @@ class FlightSession:
         tracking, conf, clutch = "", None, ""
         if self.source == "hands" and self.hand_source is not None:
             h = self.hand_source.health()
-            tracking = f"{' '.join(h.tracked) or 'no hands'} {h.rate_hz:3.0f} Hz"
             out = self.hands.output if self.hands is not None else None
-            if out is not None and out.one_hand:
-                tracking += f" · {' '.join(sorted(out.one_hand))} on one hand"
+            tracking = tracking_text(h.tracked, h.rate_hz, out.one_hand if out is not None else {})
             conf = h.confidence
             clutch = "engaged" if self.hands is not None and self.hands.clutch.engaged else "released"
         elif self.source == "keyboard":
