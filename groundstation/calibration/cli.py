@@ -116,11 +116,8 @@ def result_table(models: Mapping[str, DofModel]) -> str:
             fq = f.quality.get("r2_cv", math.nan)
             rows.append(f"     {hand + ' only':10s}{fq:6.2f}  {'':6s}  {'fallback':9s}  {', '.join(f.features)}")
         rows += [f"       ! {w}" for w in m.warnings]
-    legend = (
-        "\n  (fallback: the DoF from one hand, in frames that lose the other)"
-        if any(models[d].fallback for d in ("x", "y", "z", "s"))
-        else ""
-    )
+    legend = "\n  (fallback: the DoF from one hand, in frames that lose the other)"
+    legend = legend if any(m.fallback for m in models.values()) else ""
     return "  DoF mode      R²(cv)  lag     status     features (ranked)\n" + "\n".join(rows) + legend
 
 

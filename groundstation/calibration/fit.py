@@ -118,9 +118,6 @@ def _dof_stats(ds: Dataset, j: int, dof: str) -> tuple[float, float, float]:
     return rest, max(rng, 1e-6), max(rate, 1e-6)
 
 
-# ----------------------------------------------------------------------------- paper
-
-
 def _hands_lost(ds: Dataset) -> dict[str, DofModel] | None:
     """Every DoF untrusted when no variable is tracked in enough of the maneuver frames."""
     if (np.isnan(ds.X).mean(axis=0) <= MAX_MISSING).any():
@@ -128,6 +125,9 @@ def _hands_lost(ds: Dataset) -> dict[str, DofModel] | None:
     why = (f"no hand variable was tracked in {1 - MAX_MISSING:.0%} of the maneuver frames: "
            "repeat the session with the hands in the sensor's view")  # fmt: skip
     return {dof: _untrusted(dof, *_dof_stats(ds, DOF_INDEX[dof], dof), why) for dof in DOFS}
+
+
+# ----------------------------------------------------------------------------- paper
 
 
 def fit_paper(rec: Recording) -> dict[str, DofModel]:
@@ -312,8 +312,11 @@ def _own_corr(Z: np.ndarray, y: np.ndarray, own: np.ndarray) -> np.ndarray:
     return np.abs(zc.T @ yc) / np.maximum(den, 1e-12)
 
 
-def _is_int(name: str) -> bool:
-    return name.startswith("int:")
+def _columns(usable: np.ndarray, names: list[str], kind: str, velocity: bool, hand: str | None = None) -> list[int]:
+    """The usable candidates of one family kind (of one hand, or any) in one mode: integrals
+    (``int:``) for velocity control, the variables themselves for position control."""
+    return [int(c) for c in usable if family(names[c])[1] == kind and names[c].startswith("int:") == velocity
+            and (hand is None or family(names[c])[0] == hand)]  # fmt: skip
 
 
 def _hand(name: str) -> str:
@@ -326,7 +329,7 @@ def _one_hand(C: np.ndarray, y: np.ndarray, folds: np.ndarray, names: list[str],
     """The best mapping of a DoF from ``hand`` alone, in the DoF's mode: (held-out R^2, columns)."""
     best: tuple[float, list[int]] = (-np.inf, [])
     for kind in KINDS:
-        cols = [int(c) for c in usable if family(names[c]) == (hand, kind) and _is_int(names[c]) == velocity]
+        cols = _columns(usable, names, kind, velocity, hand)
         rows = np.isfinite(C[:, cols]).all(axis=1)
         if len(cols) == 0 or rows.sum() < 20:
             continue
@@ -421,7 +424,7 @@ def fit_default(rec: Recording, options: Options | None = None) -> dict[str, Dof
         single: list[tuple[float, str]] = []
         for kind in KINDS:
             for velocity in (False, True):
-                cols = [int(c) for c in usable if family(names[c])[1] == kind and _is_int(names[c]) == velocity]
+                cols = _columns(usable, names, kind, velocity)
                 rows = np.isfinite(C[:, cols]).all(axis=1)
                 if len(cols) == 0 or rows.sum() < 20:
                     continue
@@ -447,10 +450,12 @@ def fit_default(rec: Recording, options: Options | None = None) -> dict[str, Dof
         model = _final(fixed, chosen_cols, score, hands, {"r2_cv_other_mode": other})
         model.ranking = [(n, float(s)) for s, n in sorted(single, reverse=True)[:5]]
         if opt.fallback and score >= TRUST_R2:
-            # A hand the operator uses, for the frames that lose a hand the mapping needs.
+            # A DoF moved with both hands: from each hand h, the mapping for the frames that lose
+            # the other, unless h alone is all the mapping needs (losing the other then stops nothing).
             needs = {h for c in chosen_cols for h in _hands_of(_hand(names[c]))}
-            for h in sorted(needs | hands) if len(needs | hands) == 2 else ():
-                if needs == {h}:
+            uses = needs | hands
+            for h in sorted(uses) if len(uses) == 2 else ():
+                if needs <= {h}:
                     continue
                 cv, one = _one_hand(C, Y[:, j], folds, names, usable, h, velocity)
                 if cv >= FALLBACK_R2:

@@ -272,25 +272,37 @@ def predict_positions(profile: Profile, rec: Recording, smooth: bool = True, tar
     return pred
 
 
-def evaluate(profile: Profile, rec: Recording) -> dict[str, dict[str, float | str | bool]]:
-    """Per DoF: R^2 between the recording's target and the profile's output position over the
-    maneuver frames, with the target delayed by the profile's reaction lag (``r2``) and as
-    recorded (``r2_raw``)."""
-    pred = predict_positions(profile, rec)
+def maneuver_frames(rec: Recording, dof: str | None = None) -> np.ndarray:
+    """(n,) the frames inside the recording's maneuvers (only those moving ``dof``, if given)."""
     t = rec.track.t_s
     inside = np.zeros(len(t), dtype=bool)
     for man in rec.maneuvers:
-        inside |= (t >= man.start_s) & (t < man.end_s)
+        if dof is None or man.dof == dof:
+            inside |= (t >= man.start_s) & (t < man.end_s)
+    return inside
+
+
+def evaluate(profile: Profile, rec: Recording) -> dict[str, dict[str, float | str | bool]]:
+    """Per DoF: R^2 between the recording's target and the profile's output position over the
+    maneuver frames, with the target delayed by the profile's reaction lag (``r2``) and as
+    recorded (``r2_raw``); and the output's scale against the delayed target (``scale``: its
+    displacement from rest over the target's, least squares; 1 is the operator's own gain)."""
+    pred = predict_positions(profile, rec)
+    t = rec.track.t_s
+    inside = maneuver_frames(rec)
     result: dict[str, dict[str, float | str | bool]] = {}
     for j, d in enumerate(DOFS):
         m = profile.dofs[d]
         y = rec.target[:, j]
         lagged = np.interp(t - m.lag_s, t, y) if len(t) else y
         ok = inside & np.isfinite(y)
+        out, want = pred[ok, j] - m.rest, lagged[ok] - m.rest
+        cross = float(out @ want)
         result[d] = {
             "mode": m.mode,
             "trusted": m.trusted,
             "r2": r2(lagged[ok], pred[ok, j]),
             "r2_raw": r2(y[ok], pred[ok, j]),
+            "scale": float(out @ out) / cross if cross > 0 else float("nan"),
         }
     return result

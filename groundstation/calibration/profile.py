@@ -183,7 +183,9 @@ def _parse_model(dof: str, d: Any, where: str | None = None) -> DofModel:
         raise _Bad(f"{w}quality: expected a mapping")
     ranking = d.get("ranking", []) or []
     fallback = {}
-    if where is None and d.get("fallback") is not None:
+    if d.get("fallback") is not None:
+        if where is not None:
+            raise _Bad(f"{w}fallback: a fallback mapping has no fallback of its own")
         fallback = _parse_fallback(dof, mode, d["fallback"], f"{w}fallback")
     return DofModel(
         dof=dof, mode=mode, features=feats,

@@ -83,10 +83,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 json.dumps({"profile": pr.name, "recording": str(args.recording), "dofs": clean}, indent=2) + "\n"
             )
         else:
-            out.write("  DoF mode      R²     R²(no lag)\n")
+            out.write("  DoF mode      R²     R²(no lag)  scale\n")
             for d, e in result.items():
                 flag = "" if e["trusted"] else "  (untrusted: holds in flight)"
-                out.write(f"  {d}  {e['mode']:9s} {_fmt(float(e['r2']))}  {_fmt(float(e['r2_raw']))}{flag}\n")
+                scale = float(e["scale"])
+                scale_s = f"{scale:5.2f}x" if math.isfinite(scale) else "    - "
+                out.write(
+                    f"  {d}  {e['mode']:9s} {_fmt(float(e['r2']))}  {_fmt(float(e['r2_raw']))}      {scale_s}{flag}\n"
+                )
         return 0
     except (prof.ProfileError, RecordingError, ValueError) as e:
         p.error(str(e))

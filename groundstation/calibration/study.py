@@ -18,7 +18,7 @@ import numpy as np
 
 from groundstation.calibration.cli import REPEAT_UNTRUSTED
 from groundstation.calibration.fit import Options, fit
-from groundstation.calibration.mapping import ProfileMapper, evaluate, predict_positions
+from groundstation.calibration.mapping import ProfileMapper, evaluate, maneuver_frames
 from groundstation.calibration.model import DofModel
 from groundstation.calibration.profile import FilterSettings, Profile
 from groundstation.calibration.schedule import DEFAULT_ORDER, Schedule
@@ -131,23 +131,12 @@ def explain(subject: Subject, dof: str, seed: int = 1) -> Shortfall:
     models, _, _ = calibrate(subject, "default", seed)
     exact, _, _ = calibrate(subject.with_(repeat_spread=0.0), "default", seed)
     profile = Profile("study", models)
-    r2_exact = float(evaluate(Profile("exact", exact), held)[dof]["r2"])
-    j = DOFS.index(dof)
-    m = models[dof]
-    t = held.track.t_s
-    target = np.interp(t - m.lag_s, t, held.target[:, j]) - m.rest
-    inside = np.zeros(len(t), dtype=bool)
-    own = np.zeros(len(t), dtype=bool)
-    for man in held.maneuvers:
-        rows = (t >= man.start_s) & (t < man.end_s)
-        inside |= rows
-        own |= rows & (man.dof == dof)
-    out = predict_positions(profile, held)[inside, j] - m.rest
-    scale = float(out @ out / (out @ target[inside])) if float(out @ target[inside]) != 0 else float("nan")
+    ev = evaluate(profile, held)[dof]
+    own = maneuver_frames(held, dof)
     values = ProfileMapper(profile).batch(held).get(dof)
     untracked = float(np.mean(~np.isfinite(values[own]))) if values is not None and own.any() else 1.0
-    r2_held = float(evaluate(profile, held)[dof]["r2"])
-    return Shortfall(subject.name, dof, r2_held, r2_exact, scale, untracked)
+    r2_exact = evaluate(Profile("exact", exact), held)[dof]["r2"]
+    return Shortfall(subject.name, dof, float(ev["r2"]), float(r2_exact), float(ev["scale"]), untracked)
 
 
 def run(subjects: list[Subject] | None = None, methods: tuple[str, ...] = ("default", "paper"),

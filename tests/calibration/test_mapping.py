@@ -133,9 +133,7 @@ def test_a_two_hand_velocity_dof_flies_on_the_other_hand_while_one_is_lost():
     assert 0.95 <= gain <= 1.05 and np.corrcoef(rate[lost], two_hand[lost])[0, 1] > 0.98, gain
     # Without the fallback the same frames hold y, and the maneuver's open-loop position misses the move.
     held = ProfileMapper(_without_fallbacks(profile))
-    assert all(
-        held.update(rec.track.frame(i)).value["y"] is None for i in np.nonzero(lost)[0][:: max(1, lost.sum() // 20)]
-    )
+    assert all(held.update(rec.track.frame(i)).value["y"] is None for i in np.nonzero(lost)[0])
     scores = evaluate(profile, rec)["y"]["r2"], evaluate(_without_fallbacks(profile), rec)["y"]["r2"]
     assert scores[0] >= 0.95 and scores[1] < 0.5, scores
 
@@ -191,6 +189,19 @@ def test_a_fallback_whose_hand_the_tare_did_not_see_stays_off():
     out = mapper.update(only_left[0])
     assert out.one_hand == {d: "left" for d in "xyzs"} and all(out.value[d] is not None for d in "xyzs")
     assert not mapper.tare(only_left)  # the mappings' own hand unseen: nothing changes
+
+
+def test_evaluate_gives_the_outputs_scale_against_the_target():
+    subject = preset("common")
+    profile = Profile("c", fit(record_session(subject, Schedule(), seed=1)))
+    held = record_session(subject, Schedule(("right", "left", "up", "down")), seed=2)
+    base = evaluate(profile, held)
+    assert 0.85 <= base["x"]["scale"] <= 1.15 and 0.85 <= base["z"]["scale"] <= 1.15
+    x = profile.dofs["x"]
+    doubled = Profile("d", {**profile.dofs, "x": replace(x, weights=2 * x.weights)}, filter=profile.filter)
+    ratio = evaluate(doubled, held)["x"]["scale"] / base["x"]["scale"]
+    assert 1.8 <= ratio <= 2.2, ratio
+    assert np.isnan(base["y"]["scale"])  # no y maneuver: nothing to scale against
 
 
 def test_tare_recentres_on_the_operators_pose(common_profile: Profile):

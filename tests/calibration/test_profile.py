@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import re
 from pathlib import Path
 
 import numpy as np
@@ -101,6 +103,23 @@ def test_validation_names_file_and_key(tmp_path: Path, models, case, where, valu
     with pytest.raises(prof.ProfileError) as err:
         prof.load_profile(bad)
     assert str(err.value).startswith(f"{bad}: ") and message in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_fallback_must_share_its_dofs_mode_and_has_none_of_its_own(tmp_path: Path, models):
+    doc = yaml.safe_load(prof.save_profile(prof.Profile("a", models), tmp_path / "good.yaml").read_text())
+    assert doc["dofs"]["s"]["mode"] == "position" and doc["dofs"]["x"]["features"] == ["int:right.palm.roll"]
+    cases = [
+        # a valid right-hand velocity mapping (x's) as the fallback of the position DoF s
+        ({**doc["dofs"]["x"], "fallback": None}, "dofs.s.fallback.right.mode: expected position (the DoF's mode)"),
+        ({**doc["dofs"]["s"]["fallback"]["right"], "fallback": {}}, "dofs.s.fallback.right.fallback: a fallback"),
+    ]
+    for fallback, message in cases:
+        bad = copy.deepcopy(doc)
+        bad["dofs"]["s"]["fallback"]["right"] = fallback
+        path = tmp_path / "bad.yaml"
+        path.write_text(yaml.safe_dump(bad))
+        with pytest.raises(prof.ProfileError, match=re.escape(message)):
+            prof.load_profile(path)
 
 
 def test_not_yaml_names_the_line(tmp_path: Path):
